@@ -1,0 +1,34 @@
+# The README's two commands: `make demo` and `make test`. Each builds .venv when missing.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export JAX_COMPILATION_CACHE_DIR ?= $(CURDIR)/.cache/jax
+export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS ?= 0.5
+
+.PHONY: demo test bench bench-quick lint venv
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/jaxbt demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 --dist loadfile tests
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	$(BIN)/pip install -q -e ".[dev,bench]"
+	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
+
+bench-quick: $(STAMP)
+	$(BIN)/pip install -q -e ".[dev,bench]"
+	for b in benchmarks/*.py; do $(BIN)/python $$b --quick || exit 1; done
