@@ -1,0 +1,186 @@
+"""Flax networks (MLP torso, Q-network with optional dueling, actor-critic) and categorical heads.
+
+Discrete and MultiDiscrete actions share one layout: flat logits (or Q-values) of size
+`sum(nvec)`, one slice per sub-action. Masks are flat bool arrays of the same size; a masked
+entry's logit becomes `MASKED_LOGIT`, so it gets probability exactly 0 and is never the argmax.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from train.envs import ActionSpec
+
+MASKED_LOGIT = -1e9  # finite, so p * log p stays 0 * finite = 0 in the entropy
+ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
+    "tanh": nn.tanh,
+    "relu": nn.relu,
+    "gelu": nn.gelu,
+}
+
+
+def _activation(name: str) -> Callable[[jax.Array], jax.Array]:
+    if name not in ACTIVATIONS:
+        raise ValueError(f"activation: unknown {name!r}; choose one of {sorted(ACTIVATIONS)}")
+    return ACTIVATIONS[name]
+
+
+def _orthogonal(scale: float) -> nn.initializers.Initializer:
+    return nn.initializers.orthogonal(scale)
+
+
+class MLP(nn.Module):
+    """Dense layers of the given widths, each followed by the activation."""
+
+    widths: Sequence[int]
+    activation: str = "tanh"
+    orthogonal_init: bool = True
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        act = _activation(self.activation)
+        init = _orthogonal(np.sqrt(2.0)) if self.orthogonal_init else nn.linear.default_kernel_init
+        for width in self.widths:
+            x = act(nn.Dense(width, kernel_init=init)(x))
+        return x
+
+
+class QNetwork(nn.Module):
+    """Q-values (flat, one slice per sub-action). Dueling: separate value and advantage streams
+    (as Stable-Baselines' deepq MLP), Q = V + A - mean(A) within each sub-action."""
+
+    nvec: Sequence[int]
+    widths: Sequence[int] = (64, 64)
+    activation: str = "relu"
+    dueling: bool = False
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        x = obs.astype(jnp.float32)
+        n_logits = int(sum(self.nvec))
+        adv = nn.Dense(n_logits)(MLP(self.widths, self.activation, False)(x))
+        if not self.dueling:
+            return adv
+        value = nn.Dense(len(self.nvec))(MLP(self.widths, self.activation, False)(x))
+        parts = []
+        for i, (lo, hi) in enumerate(_slices(self.nvec)):
+            a = adv[..., lo:hi]
+            parts.append(value[..., i : i + 1] + a - a.mean(axis=-1, keepdims=True))
+        return jnp.concatenate(parts, axis=-1)
+
+
+class ActorCritic(nn.Module):
+    """Policy logits (flat) and a scalar value. `shared_torso=False` (the default, as
+    Stable-Baselines' MlpPolicy) gives actor and critic separate MLPs."""
+
+    nvec: Sequence[int]
+    widths: Sequence[int] = (64, 64)
+    activation: str = "tanh"
+    shared_torso: bool = False
+
+    def setup(self) -> None:
+        self.actor_torso = MLP(self.widths, self.activation)
+        self.critic_torso = (
+            self.actor_torso if self.shared_torso else MLP(self.widths, self.activation)
+        )
+        self.policy_head = nn.Dense(int(sum(self.nvec)), kernel_init=_orthogonal(0.01))
+        self.value_head = nn.Dense(1, kernel_init=_orthogonal(1.0))
+
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        x = obs.astype(jnp.float32)
+        logits = self.policy_head(self.actor_torso(x))
+        value = self.value_head(self.critic_torso(x))[..., 0]
+        return logits, value
+
+    def value(self, obs: jax.Array) -> jax.Array:
+        return self.value_head(self.critic_torso(obs.astype(jnp.float32)))[..., 0]
+
+
+def _slices(nvec: Sequence[int]) -> list[tuple[int, int]]:
+    bounds = np.concatenate([[0], np.cumsum(nvec)]).astype(int)
+    return [(int(bounds[i]), int(bounds[i + 1])) for i in range(len(nvec))]
+
+
+def apply_mask(logits: jax.Array, mask: jax.Array | None) -> jax.Array:
+    """Logits with masked-out entries set to MASKED_LOGIT (mask None: unchanged)."""
+    if mask is None:
+        return logits
+    return jnp.where(mask, logits, MASKED_LOGIT)
+
+
+def _per_sub(spec: ActionSpec, logits: jax.Array, fn) -> list[jax.Array]:
+    return [fn(logits[..., lo:hi]) for lo, hi in _slices(spec.nvec)]
+
+
+def _stack_action(spec: ActionSpec, parts: list[jax.Array]) -> jax.Array:
+    if spec.scalar:
+        return parts[0].astype(jnp.int32)
+    return jnp.stack(parts, axis=-1).astype(jnp.int32)
+
+
+def _action_parts(spec: ActionSpec, action: jax.Array) -> list[jax.Array]:
+    if spec.scalar:
+        return [action]
+    return [action[..., i] for i in range(len(spec.nvec))]
+
+
+def greedy_action(spec: ActionSpec, logits: jax.Array) -> jax.Array:
+    """Argmax of each sub-action's slice (scalar for Discrete, (k,) for MultiDiscrete)."""
+    return _stack_action(spec, _per_sub(spec, logits, lambda x: jnp.argmax(x, axis=-1)))
+
+
+def sample_action(key: jax.Array, spec: ActionSpec, logits: jax.Array) -> jax.Array:
+    """A categorical sample from each sub-action's slice."""
+    keys = jax.random.split(key, len(spec.nvec))
+    parts = [
+        jax.random.categorical(k, logits[..., lo:hi], axis=-1)
+        for k, (lo, hi) in zip(keys, _slices(spec.nvec), strict=True)
+    ]
+    return _stack_action(spec, parts)
+
+
+def log_prob(spec: ActionSpec, logits: jax.Array, action: jax.Array) -> jax.Array:
+    """Log-probability of `action`, summed over sub-actions."""
+    total = 0.0
+    for (lo, hi), a in zip(_slices(spec.nvec), _action_parts(spec, action), strict=True):
+        logp = jax.nn.log_softmax(logits[..., lo:hi], axis=-1)
+        total = total + jnp.take_along_axis(logp, a[..., None].astype(jnp.int32), axis=-1)[..., 0]
+    return total
+
+
+def entropy(spec: ActionSpec, logits: jax.Array) -> jax.Array:
+    """Entropy, summed over sub-actions; masked entries (probability 0) contribute 0."""
+    total = 0.0
+    for lo, hi in _slices(spec.nvec):
+        logp = jax.nn.log_softmax(logits[..., lo:hi], axis=-1)
+        p = jnp.exp(logp)
+        total = total - jnp.sum(jnp.where(p > 0, p * logp, 0.0), axis=-1)
+    return total
+
+
+def select_q(spec: ActionSpec, q: jax.Array, action: jax.Array) -> jax.Array:
+    """Q-value of the taken sub-actions: shape (..., n_sub)."""
+    parts = [
+        jnp.take_along_axis(q[..., lo:hi], a[..., None].astype(jnp.int32), axis=-1)[..., 0]
+        for (lo, hi), a in zip(_slices(spec.nvec), _action_parts(spec, action), strict=True)
+    ]
+    return jnp.stack(parts, axis=-1)
+
+
+def max_q(spec: ActionSpec, q: jax.Array) -> jax.Array:
+    """Max over each sub-action's slice: shape (..., n_sub)."""
+    return jnp.stack(_per_sub(spec, q, lambda x: jnp.max(x, axis=-1)), axis=-1)
+
+
+def random_action(
+    key: jax.Array, spec: ActionSpec, mask: jax.Array, batch: tuple = ()
+) -> jax.Array:
+    """Uniform over allowed actions of each sub-action."""
+    logits = jnp.where(mask, 0.0, MASKED_LOGIT)
+    logits = jnp.broadcast_to(logits, batch + (spec.n_logits,))
+    return sample_action(key, spec, logits)

@@ -1,0 +1,325 @@
+"""PPO (clipped objective, truncation-aware GAE), the whole run one jittable function.
+
+The pure pieces `policy_step` and `update_from_rollout` are separate from the environment loop,
+so a caller with its own rollout (a behaviour tree with learning nodes) can reuse them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from train import losses, networks
+from train.envs import ActionSpec, EnvBatch, FunctionalEnv, evaluate_policy
+from train.returns import gae
+from train.types import Trainer, TrainerState, Transition
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO settings. Defaults train CartPole-like tasks; see the presets for the thesis's."""
+
+    total_timesteps: int = 500_000
+    num_envs: int = 8
+    n_steps: int = 128
+    num_minibatches: int = 4
+    update_epochs: int = 4
+    learning_rate: float = 2.5e-4
+    anneal_lr: bool = True
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    clip_value: float | None = 0.2  # None: unclipped value loss
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    adam_eps: float = 1e-5
+    normalize_advantages: bool = True
+    widths: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    shared_torso: bool = False
+    updates_per_call: int = 1
+    max_resets_per_step: int | None = None
+    eval_max_steps: int = 100_000
+
+    def __post_init__(self) -> None:
+        for name in ("total_timesteps", "num_envs", "n_steps", "num_minibatches", "update_epochs",
+                     "updates_per_call"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PPOConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.num_updates < 1:
+            raise ValueError(
+                f"PPOConfig.total_timesteps={self.total_timesteps} is less than one rollout "
+                f"(num_envs * n_steps = {self.num_envs * self.n_steps})"
+            )
+        if (self.num_envs * self.n_steps) % self.num_minibatches:
+            raise ValueError(
+                f"PPOConfig.num_minibatches={self.num_minibatches} must divide num_envs * n_steps"
+                f" = {self.num_envs * self.n_steps}"
+            )
+        if self.num_updates % self.updates_per_call:
+            raise ValueError(
+                f"PPOConfig.updates_per_call={self.updates_per_call} must divide num_updates="
+                f"{self.num_updates} (total_timesteps // (num_envs * n_steps))"
+            )
+        if not self.widths or any(w < 1 for w in self.widths):
+            raise ValueError(f"PPOConfig.widths must be positive ints, got {self.widths}")
+
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.n_steps
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.num_minibatches
+
+    @property
+    def num_updates(self) -> int:
+        return self.total_timesteps // self.batch_size
+
+    def replace(self, **changes: Any) -> PPOConfig:
+        return replace(self, **changes)
+
+    @classmethod
+    def stable_baselines(cls, **changes: Any) -> PPOConfig:
+        """Stable-Baselines (2.x) PPO2 defaults, as the thesis ran: one environment, constant
+        learning rate, value clipping at the policy's clip range (PPO2's `cliprange_vf=None`)."""
+        base = cls(
+            num_envs=1, n_steps=128, num_minibatches=4, update_epochs=4, learning_rate=2.5e-4,
+            anneal_lr=False, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, clip_value=0.2,
+            ent_coef=0.01, vf_coef=0.5, max_grad_norm=0.5, adam_eps=1e-5, widths=(64, 64),
+            activation="tanh", shared_torso=False, total_timesteps=128 * 1000,
+        )
+        return base.replace(**changes)
+
+    @classmethod
+    def cartpole(cls, **changes: Any) -> PPOConfig:
+        """Settings that solve gymnax CartPole-v1 quickly on a CPU (many envs, short rollouts)."""
+        base = cls(
+            num_envs=32, n_steps=64, num_minibatches=4, update_epochs=4, learning_rate=2.5e-3,
+            anneal_lr=True, gamma=0.99, gae_lambda=0.95, clip_eps=0.2, clip_value=None,
+            ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5, total_timesteps=32 * 64 * 100,
+            updates_per_call=10,
+        )
+        return base.replace(**changes)
+
+
+@struct.dataclass
+class Rollout:
+    """A time-major (T, N) batch of transitions with the behaviour policy's log-probs and values.
+
+    `weights` (T, N) weight each step in the losses (0: not this learner's step), None for all 1.
+    """
+
+    transition: Transition
+    log_prob: jax.Array
+    value: jax.Array
+    weights: jax.Array | None = None
+
+
+def make_network(config: PPOConfig, spec: ActionSpec) -> networks.ActorCritic:
+    return networks.ActorCritic(
+        nvec=spec.nvec, widths=config.widths, activation=config.activation,
+        shared_torso=config.shared_torso,
+    )
+
+
+def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
+    """clip_by_global_norm then Adam, its rate linearly annealed to 0 over the run if asked."""
+    if config.anneal_lr:
+        steps = config.num_updates * config.update_epochs * config.num_minibatches
+        lr = optax.linear_schedule(config.learning_rate, 0.0, steps)
+    else:
+        lr = config.learning_rate
+    return optax.chain(
+        optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr, eps=config.adam_eps)
+    )
+
+
+def policy_step(
+    network: nn.Module,
+    spec: ActionSpec,
+    params: Any,
+    obs: jax.Array,
+    mask: jax.Array | None,
+    key: jax.Array,
+    greedy: bool = False,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Sample (or argmax) an action; extras carry `log_prob` and `value` for the update."""
+    logits, value = network.apply(params, obs)
+    logits = networks.apply_mask(logits, mask)
+    if greedy:
+        action = networks.greedy_action(spec, logits)
+    else:
+        action = networks.sample_action(key, spec, logits)
+    return action, {"log_prob": networks.log_prob(spec, logits, action), "value": value}
+
+
+def ppo_loss(
+    params: Any,
+    network: nn.Module,
+    spec: ActionSpec,
+    config: PPOConfig,
+    batch: dict[str, jax.Array],
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """The PPO objective on one minibatch of flat samples: policy + vf_coef * value - ent * H."""
+    logits, values = network.apply(params, batch["obs"])
+    logits = networks.apply_mask(logits, batch["mask"])
+    weights = batch.get("weights")
+    adv = batch["advantages"]
+    if config.normalize_advantages:
+        adv = losses.normalize(adv, weights)
+    pg_loss, approx_kl, clip_frac = losses.clipped_policy_loss(
+        networks.log_prob(spec, logits, batch["action"]), batch["log_prob"], adv,
+        config.clip_eps, weights,
+    )
+    v_loss = losses.value_loss(values, batch["value"], batch["returns"], config.clip_value,
+                               weights)
+    ent = losses.weighted_mean(networks.entropy(spec, logits), weights)
+    total = pg_loss + config.vf_coef * v_loss - config.ent_coef * ent
+    return total, {
+        "loss": total, "policy_loss": pg_loss, "value_loss": v_loss, "entropy": ent,
+        "approx_kl": approx_kl, "clip_frac": clip_frac,
+    }
+
+
+def update_from_rollout(
+    network: nn.Module,
+    spec: ActionSpec,
+    config: PPOConfig,
+    tx: optax.GradientTransformation,
+    params: Any,
+    opt_state: Any,
+    rollout: Rollout,
+    key: jax.Array,
+) -> tuple[Any, Any, dict[str, jax.Array]]:
+    """GAE, then `update_epochs` epochs of `num_minibatches` shuffled minibatches.
+
+    Values of the next observations come from the current critic (one forward pass), so the
+    rollout only needs what the behaviour policy produced. Metrics are minibatch means.
+    """
+    tr = rollout.transition
+    next_values = network.apply(params, tr.next_obs, method=networks.ActorCritic.value)
+    advantages, returns = gae(
+        tr.reward, rollout.value, next_values, tr.terminated, tr.truncated,
+        config.gamma, config.gae_lambda,
+    )
+    flat = {
+        "obs": tr.obs, "action": tr.action, "mask": tr.mask, "log_prob": rollout.log_prob,
+        "value": rollout.value, "advantages": advantages, "returns": returns,
+    }
+    if rollout.weights is not None:
+        flat["weights"] = rollout.weights
+    n = tr.reward.size
+    flat = jax.tree.map(lambda x: x.reshape((n,) + x.shape[2:]), flat)
+    n_mb = config.num_minibatches
+    if n % n_mb:
+        raise ValueError(f"rollout of {n} samples does not split into {n_mb} minibatches")
+    grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
+
+    def minibatch_step(carry, mb):
+        params, opt_state = carry
+        (_, metrics), grads = grad_fn(params, network, spec, config, mb)
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), metrics
+
+    def epoch(carry, key):
+        perm = jax.random.permutation(key, n)
+        mbs = jax.tree.map(lambda x: x[perm].reshape((n_mb, n // n_mb) + x.shape[1:]), flat)
+        return jax.lax.scan(minibatch_step, carry, mbs)
+
+    (params, opt_state), metrics = jax.lax.scan(
+        epoch, (params, opt_state), jax.random.split(key, config.update_epochs)
+    )
+    return params, opt_state, jax.tree.map(jnp.mean, metrics)
+
+
+def make_train(config: PPOConfig, env: FunctionalEnv, env_params: Any = None) -> Trainer:
+    """Build the pure functions of a PPO run on `env` (see `train.types.Trainer`)."""
+    envs = EnvBatch(env, config.num_envs, env_params, config.max_resets_per_step)
+    env_params = envs.env_params
+    spec = envs.action_spec
+    network = make_network(config, spec)
+    tx = make_optimizer(config)
+
+    def init(key: jax.Array) -> TrainerState:
+        net_key, env_key, run_key = jax.random.split(key, 3)
+        params = network.init(net_key, jnp.zeros((envs.obs_size,), jnp.float32))
+        zero = jnp.zeros((), jnp.int32)
+        return TrainerState(
+            params=params, target_params=None, opt_state=tx.init(params), buffer=None,
+            env=envs.reset(env_key), key=run_key, update_step=zero, env_steps=zero,
+            grad_steps=zero,
+        )
+
+    def update_once(state: TrainerState, _: Any = None) -> tuple[TrainerState, dict]:
+        key, rollout_key, update_key = jax.random.split(state.key, 3)
+
+        def env_step(batch, key):
+            act_key, step_key = jax.random.split(key)
+            action, extras = policy_step(network, spec, state.params, batch.obs, batch.mask,
+                                         act_key)
+            batch, transition, stats = envs.step(step_key, batch, action)
+            return batch, (transition, extras["log_prob"], extras["value"], stats)
+
+        batch, (transition, logp, value, stats) = jax.lax.scan(
+            env_step, state.env, jax.random.split(rollout_key, config.n_steps)
+        )
+        params, opt_state, metrics = update_from_rollout(
+            network, spec, config, tx, state.params, state.opt_state,
+            Rollout(transition, logp, value), update_key,
+        )
+        state = state.replace(
+            params=params, opt_state=opt_state, env=batch, key=key,
+            update_step=state.update_step + 1,
+            env_steps=state.env_steps + config.batch_size,
+            grad_steps=state.grad_steps + config.update_epochs * config.num_minibatches,
+        )
+        return state, {**metrics, **episode_metrics(stats), "env_steps": state.env_steps}
+
+    def update(state: TrainerState) -> tuple[TrainerState, dict]:
+        return jax.lax.scan(update_once, state, None, length=config.updates_per_call)
+
+    def train(key: jax.Array) -> tuple[TrainerState, dict]:
+        return run_chunks(init(key), update, config.num_updates // config.updates_per_call)
+
+    def act(params, obs, key, greedy: bool = True, mask=None) -> jax.Array:
+        return policy_step(network, spec, params, obs, mask, key, greedy)[0]
+
+    def evaluate(params, key, n_episodes: int) -> jax.Array:
+        def policy(obs, mask):
+            return policy_step(network, spec, params, obs, mask, key, greedy=True)[0]
+
+        return evaluate_policy(key, env, env_params, policy, n_episodes, config.eval_max_steps)
+
+    return Trainer(
+        config=config, env=env, env_params=env_params, init=init, update=update, train=train,
+        act=act, evaluate=jax.jit(evaluate, static_argnums=2), num_updates=config.num_updates,
+        network=network,
+    )
+
+
+def episode_metrics(stats: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """Episodes finished in one update: count, mean return and length (0 where none ended)."""
+    count = stats["done"].sum()
+    denom = jnp.maximum(count, 1)
+    return {
+        "episodes": count.astype(jnp.int32),
+        "episode_return": stats["episode_return"].sum() / denom,
+        "episode_length": stats["episode_length"].sum() / denom,
+    }
+
+
+def run_chunks(state: TrainerState, update: Any, n_chunks: int) -> tuple[TrainerState, dict]:
+    """`update` applied `n_chunks` times in a scan, metrics flattened to one axis of updates.
+
+    The same function a caller would jit and call chunk by chunk, so both paths agree.
+    """
+    state, metrics = jax.lax.scan(lambda s, _: update(s), state, None, length=n_chunks)
+    return state, jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), metrics)
