@@ -126,21 +126,21 @@ def _describe_space_or_none(space: Any) -> dict | None:
     return None
 
 
-def _json_diff(saved: Any, given: Any, prefix: str = "") -> list[str]:
+def _json_diff(saved: Any, given: Any, prefix: str = "", other: str = "given") -> list[str]:
     """Human-readable differences between two JSON trees, one line per differing field."""
     if isinstance(saved, dict) and isinstance(given, dict):
         lines = []
         for key in sorted(set(saved) | set(given)):
             name = f"{prefix}.{key}" if prefix else str(key)
             if key not in given:
-                lines.append(f"{name}: in checkpoint ({saved[key]!r}) but not in the given config")
+                lines.append(f"{name}: in checkpoint ({saved[key]!r}), not {other}")
             elif key not in saved:
-                lines.append(f"{name}: not in checkpoint, given {given[key]!r}")
+                lines.append(f"{name}: not in checkpoint, {other} {given[key]!r}")
             else:
-                lines.extend(_json_diff(saved[key], given[key], name))
+                lines.extend(_json_diff(saved[key], given[key], name, other))
         return lines
     if saved != given:
-        return [f"{prefix or '<root>'}: checkpoint has {saved!r}, given {given!r}"]
+        return [f"{prefix or '<root>'}: checkpoint has {saved!r}, {other} {given!r}"]
     return []
 
 
@@ -438,7 +438,7 @@ def load_params(
             if key not in meta:
                 differences.append(f"{key}: not recorded in the file, expected {value!r}")
             else:
-                differences.extend(_json_diff(meta[key], value, key))
+                differences.extend(_json_diff(meta[key], value, key, "expected"))
         if differences:
             listing = _listing(differences)
             raise MetaMismatchError(f"params {path}: recorded metadata differs:{listing}")
