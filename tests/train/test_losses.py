@@ -1,0 +1,95 @@
+"""Loss pieces against hand-worked values, and the DQN loss against a direct recomputation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from train import losses, networks
+from train.dqn import DQNConfig, dqn_loss
+from train.envs import ActionSpec
+from train.types import Transition
+
+
+def test_huber_quadratic_inside_linear_outside():
+    # 0.5^2 / 2 = 0.125; |2| > 1: 1 * (2 - 0.5) = 1.5; delta 2, |-3| > 2: 2 * (3 - 1) = 4.
+    np.testing.assert_allclose(losses.huber(jnp.array([0.5, 2.0])), [0.125, 1.5])
+    np.testing.assert_allclose(losses.huber(jnp.array(-3.0), delta=2.0), 4.0)
+
+
+def test_clipped_policy_loss_by_hand():
+    # ratios r = [1.5, 0.5, 1.0], advantages [1, 1, -1], clip 0.2:
+    #   sample 0: max(-1.5, -1.2) = -1.2 (clipped: no reward for pushing r past 1.2)
+    #   sample 1: max(-0.5, -0.8) = -0.5 (the pessimistic unclipped term)
+    #   sample 2: max(1, 1) = 1
+    # loss = (-1.2 - 0.5 + 1) / 3; clipped fraction 2/3;
+    # approx KL = mean((r - 1) - log r) = ((0.5 - ln 1.5) + (-0.5 - ln 0.5) + 0) / 3.
+    old = jnp.zeros(3)
+    new = jnp.log(jnp.array([1.5, 0.5, 1.0]))
+    loss, kl, frac = losses.clipped_policy_loss(new, old, jnp.array([1.0, 1.0, -1.0]), 0.2)
+    np.testing.assert_allclose(loss, -0.7 / 3, rtol=1e-6)
+    np.testing.assert_allclose(frac, 2 / 3, rtol=1e-6)
+    want_kl = ((0.5 - np.log(1.5)) + (-0.5 - np.log(0.5))) / 3
+    np.testing.assert_allclose(kl, want_kl, rtol=1e-5)
+
+
+def test_weights_drop_samples_from_the_policy_loss():
+    old = jnp.zeros(3)
+    new = jnp.log(jnp.array([1.5, 0.5, 1.0]))
+    adv = jnp.array([1.0, 1.0, -1.0])
+    loss, _, _ = losses.clipped_policy_loss(new, old, adv, 0.2, jnp.array([1.0, 0.0, 1.0]))
+    np.testing.assert_allclose(loss, (-1.2 + 1.0) / 2, rtol=1e-6)
+
+
+def test_value_loss_plain_and_clipped():
+    # v = [1, 2], v_old = [0, 2], R = [2, 0]. Unclipped: 0.5 * mean([1, 4]) = 1.25.
+    # Clipped at 0.5: v_clip = [0.5, 2], errors [2.25, 4]; max with [1, 4] -> [2.25, 4];
+    # 0.5 * mean = 1.5625.
+    v, old, ret = jnp.array([1.0, 2.0]), jnp.array([0.0, 2.0]), jnp.array([2.0, 0.0])
+    np.testing.assert_allclose(losses.value_loss(v, old, ret, None), 1.25)
+    np.testing.assert_allclose(losses.value_loss(v, old, ret, 0.5), 1.5625)
+
+
+def test_q_learning_targets_plain_and_double():
+    # r = [1, 2], terminated [F, T], gamma 0.5, Q_target(s') = [[1, 3], [5, 7]].
+    # Plain: [1 + 0.5 * 3, 2 + 0] = [2.5, 2].
+    # Double, online Q(s') = [[2, 0], [0, 1]] picks a* = [0, 1]: [1 + 0.5 * 1, 2] = [1.5, 2].
+    r, term = jnp.array([1.0, 2.0]), jnp.array([False, True])
+    qt = jnp.array([[1.0, 3.0], [5.0, 7.0]])
+    qo = jnp.array([[2.0, 0.0], [0.0, 1.0]])
+    np.testing.assert_allclose(losses.q_learning_target(r, term, qt, None, 0.5), [2.5, 2.0])
+    np.testing.assert_allclose(losses.q_learning_target(r, term, qt, qo, 0.5), [1.5, 2.0])
+
+
+def test_weighted_normalize():
+    # weights drop the 100: mean 2, std 1 over [1, 3].
+    out = losses.normalize(jnp.array([1.0, 3.0, 100.0]), jnp.array([1.0, 1.0, 0.0]))
+    np.testing.assert_allclose(out[:2], [-1.0, 1.0], rtol=1e-6)
+
+
+def test_dqn_loss_matches_direct_computation():
+    spec = ActionSpec(nvec=(3,), scalar=True)
+    config = DQNConfig(double_q=True, dueling=False, gamma=0.9, widths=(8,))
+    net = networks.QNetwork(nvec=spec.nvec, widths=config.widths, dueling=False)
+    k1, k2, k3 = jax.random.split(jax.random.key(0), 3)
+    params = net.init(k1, jnp.zeros((2,)))
+    target = net.init(k2, jnp.zeros((2,)))
+    b = 6
+    obs = jax.random.normal(k3, (b, 2))
+    next_obs = obs[::-1] + 0.5
+    mask = jnp.ones((b, 3), bool).at[0, 1].set(False)
+    batch = Transition(
+        obs=obs, action=jnp.arange(b) % 3, reward=jnp.linspace(-1, 1, b),
+        terminated=jnp.arange(b) % 4 == 0, truncated=jnp.zeros(b, bool), next_obs=next_obs,
+        mask=mask, next_mask=mask,
+    )
+    loss, _ = dqn_loss(params, target, net, spec, config, batch)
+    q = np.asarray(net.apply(params, obs))
+    qn_online = np.where(mask, np.asarray(net.apply(params, next_obs)), -1e9)
+    qn_target = np.where(mask, np.asarray(net.apply(target, next_obs)), -1e9)
+    want = []
+    for i in range(b):
+        a_star = qn_online[i].argmax()
+        y = batch.reward[i] + 0.9 * (1 - batch.terminated[i]) * qn_target[i, a_star]
+        td = q[i, batch.action[i]] - y
+        want.append(0.5 * td**2 if abs(td) <= 1 else abs(td) - 0.5)
+    np.testing.assert_allclose(loss, np.mean(want), rtol=1e-5)
