@@ -329,7 +329,23 @@ def _restore_into(path: Path, template: Any, stored: Any, key_impls: dict[str, s
     decoded = _decode_keys(path, stored, key_impls)
     _check_structure(path, decoded, template)
     restored = serialization.from_state_dict(template, decoded)
-    return jax.tree_util.tree_map(jnp.asarray, restored)
+    return jax.tree_util.tree_map(_as_template_leaf, template, restored)
+
+
+def _as_template_leaf(template_leaf: Any, value: Any) -> jax.Array:
+    """A device array of `value`, weakly typed where the template's leaf is.
+
+    Weak types are part of a jitted function's signature: restoring a weak leaf as a strong one
+    would make the resumed run compile its update again (and could change type promotion).
+    """
+    array = jnp.asarray(value)
+    if getattr(template_leaf, "weak_type", False) or (
+        isinstance(template_leaf, jax.Array) and jax.typeof(template_leaf).weak_type
+    ):
+        from jax._src.lax.lax import _convert_element_type  # no public way to make a weak array
+
+        array = _convert_element_type(array, array.dtype, weak_type=True)
+    return array
 
 
 # ---------------------------------------------------------------- whole training state

@@ -240,3 +240,12 @@ def test_describe_space_is_equal_for_equal_spaces():
     )
     with pytest.raises(TypeError, match="not a gymnasium space"):
         ck.describe_space((4,))
+
+
+def test_weak_types_survive_so_a_resumed_jit_is_not_recompiled(tmp_path):
+    state = {"f": jnp.zeros(3) + 1, "t": jnp.full((2,), 5), "strong": jnp.zeros(2, jnp.int32)}
+    assert jax.typeof(state["t"]).weak_type and not jax.typeof(state["strong"]).weak_type
+    ck.save_checkpoint(tmp_path / "a.jbt", state, step=0)
+    for template in (state, jax.eval_shape(lambda: state)):
+        restored = ck.load_checkpoint(tmp_path / "a.jbt", template).state
+        assert jax.tree.map(lambda x: jax.typeof(x), restored) == jax.tree.map(jax.typeof, state)
