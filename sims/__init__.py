@@ -1,0 +1,31 @@
+"""sims: a pure-JAX voxel/combat world standing in for Minecraft/Malmö, thousands of worlds at once.
+
+params, static = sims.make_scenario("skeleton_arena")
+world = sims.reset(key, params, static)
+obs = sims.observe(world, params)
+world = sims.step(world, sims.commands.target_enemy(), params)
+"""
+
+from sims import commands, constants
+from sims.observe import OBS_KEYS, observe
+from sims.pool import make_pool, reset_done
+from sims.scenarios import SCENARIOS, ScenarioError, make_scenario, reset
+from sims.state import Params, StaticParams, World
+from sims.step import step
+
+__all__ = [
+    "OBS_KEYS",
+    "SCENARIOS",
+    "Params",
+    "ScenarioError",
+    "StaticParams",
+    "World",
+    "commands",
+    "constants",
+    "make_pool",
+    "make_scenario",
+    "observe",
+    "reset",
+    "reset_done",
+    "step",
+]

@@ -1,0 +1,54 @@
+"""Arrows: spawned by skeletons, fly ballistically, hit the agent's box or stop at blocks."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sims import constants as const
+from sims.grid import cell_of, solid_at
+from sims.ray import segment_box
+from sims.state import Arrows, Params
+
+_SAMPLES = jnp.asarray([0.25, 0.5, 0.75, 1.0], jnp.float32)  # block checks along one tick's flight
+
+
+def spawn(
+    arrows: Arrows,
+    do: jax.Array,
+    start: jax.Array,
+    aim: jax.Array,
+    noise: jax.Array,
+    params: Params,
+) -> Arrows:
+    """Put one arrow in the first free slot where `do`; aim is perturbed by MC's gaussian spread."""
+    direction = aim / jnp.maximum(jnp.linalg.norm(aim), 1e-6)
+    direction = direction + noise * const.ARROW_SPREAD * params.arrow_inaccuracy
+    vel = direction * params.arrow_speed
+    free = ~arrows.alive
+    slot = jnp.argmax(free)
+    put = do & free[slot] & (jnp.arange(free.shape[0]) == slot)
+    return Arrows(
+        alive=arrows.alive | put,
+        pos=jnp.where(put[:, None], start, arrows.pos),
+        vel=jnp.where(put[:, None], vel, arrows.vel),
+        age=jnp.where(put, 0, arrows.age),
+    )
+
+
+def fly(
+    grid: jax.Array, arrows: Arrows, agent_lo: jax.Array, agent_hi: jax.Array, params: Params
+) -> tuple[Arrows, jax.Array, jax.Array]:
+    """Advance every arrow one tick: (arrows, hit_agent (A,) bool, flight directions (A, 3))."""
+    f_agent = jax.vmap(segment_box, in_axes=(0, 0, None, None))(
+        arrows.pos, arrows.vel, agent_lo, agent_hi
+    )
+    points = arrows.pos[:, None, :] + _SAMPLES[None, :, None] * arrows.vel[:, None, :]
+    blocked = solid_at(grid, cell_of(points))
+    f_block = jnp.min(jnp.where(blocked, _SAMPLES[None, :], jnp.inf), axis=1)
+    hit_agent = arrows.alive & (f_agent <= f_block) & (f_agent <= 1.0)
+    stopped = arrows.alive & jnp.isfinite(f_block)
+    age = arrows.age + 1
+    alive = arrows.alive & ~hit_agent & ~stopped & (age < const.ARROW_LIFETIME)
+    vel = arrows.vel * const.ARROW_DRAG - jnp.asarray([0.0, const.ARROW_GRAVITY, 0.0])
+    return Arrows(alive=alive, pos=arrows.pos + arrows.vel, vel=vel, age=age), hit_agent, arrows.vel

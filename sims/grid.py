@@ -1,0 +1,57 @@
+"""Reading and writing the voxel grid by integer cell (gathers, never whole-grid ops)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sims import constants as const
+
+
+def flat_index(grid: jax.Array, cell: jax.Array) -> jax.Array:
+    """Flat index of integer cells (..., 3) in a (X, Y, Z) grid (no bounds check)."""
+    _, Y, Z = grid.shape
+    return (cell[..., 0] * Y + cell[..., 1]) * Z + cell[..., 2]
+
+
+def unflat_index(grid: jax.Array, index: jax.Array) -> jax.Array:
+    """Integer cell (..., 3) of a flat index."""
+    _, Y, Z = grid.shape
+    return jnp.stack([index // (Y * Z), (index // Z) % Y, index % Z], axis=-1)
+
+
+def in_bounds(grid: jax.Array, cell: jax.Array) -> jax.Array:
+    """Whether integer cells (..., 3) lie inside the grid."""
+    shape = jnp.asarray(grid.shape, jnp.int32)
+    return jnp.all((cell >= 0) & (cell < shape), axis=-1)
+
+
+def block_at(grid: jax.Array, cell: jax.Array) -> jax.Array:
+    """Block ids (int32) at integer cells (..., 3): outside the sides and below the floor is WALL,
+    above the top reads AIR, so nothing leaves the world and the sky is open."""
+    X, Y, Z = grid.shape
+    x, y, z = cell[..., 0], cell[..., 1], cell[..., 2]
+    inside = (x >= 0) & (x < X) & (y >= 0) & (y < Y) & (z >= 0) & (z < Z)
+    flat = grid.reshape(-1)
+    idx = (jnp.clip(x, 0, X - 1) * Y + jnp.clip(y, 0, Y - 1)) * Z + jnp.clip(z, 0, Z - 1)
+    value = flat[idx].astype(jnp.int32)
+    outside = jnp.where(y >= Y, const.Block.AIR, const.Block.WALL)
+    return jnp.where(inside, value, outside)
+
+
+def solid_at(grid: jax.Array, cell: jax.Array) -> jax.Array:
+    """Whether the blocks at integer cells (..., 3) are solid (collide)."""
+    return const.SOLID[block_at(grid, cell)]
+
+
+def cell_of(point: jax.Array) -> jax.Array:
+    """Integer cell containing a point (..., 3)."""
+    return jnp.floor(point).astype(jnp.int32)
+
+
+def write_cell(grid: jax.Array, index: jax.Array, value: jax.Array, do: jax.Array) -> jax.Array:
+    """The grid with one flat cell set to `value` where `do` (one scatter; skipped cells drop)."""
+    target = jnp.where(do, index, grid.size)
+    return (
+        grid.reshape(-1).at[target].set(value.astype(grid.dtype), mode="drop").reshape(grid.shape)
+    )

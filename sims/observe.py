@@ -1,0 +1,126 @@
+"""`observe(world, params) -> dict`: everything the thesis's conditions and learning nodes read,
+with the keys and dtypes of docs/interfaces.md."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sims import mobs as mobs_lib
+from sims.agent import eye
+from sims.grid import block_at, cell_of, solid_at
+from sims.physics import heading, wrap_degrees, yaw_pitch_towards
+from sims.state import Params, World
+from sims.step import target_point
+
+NO_ENEMY_DISTANCE = 100.0  # enemy_distance when there is no live enemy
+
+_COMPASS = jnp.asarray(
+    [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], jnp.float32
+)  # (forward, right) of N, NE, E, SE, S, SW, W, NW
+_PROBE = 0.6  # blocks from the feet centre to the probed point: half the width plus 0.3
+
+
+def blocked(world: World) -> jax.Array:
+    """(8,) a solid block at foot height just past the agent's box toward each compass direction."""
+    fwd, right = heading(world.agent.yaw)
+    dirs = _COMPASS[:, :1] * fwd[None] + _COMPASS[:, 1:] * right[None]
+    dirs = dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
+    p = world.agent.pos
+    points = jnp.stack(
+        [p[0] + _PROBE * dirs[:, 0], jnp.full(8, p[1] + 0.5), p[2] + _PROBE * dirs[:, 1]], -1
+    )
+    return solid_at(world.grid, cell_of(points))
+
+
+def surroundings(world: World) -> jax.Array:
+    """(3, 4, 3) block ids around the agent's cell: x, z from -1 to +1, y from feet-1 to head+1."""
+    base = cell_of(world.agent.pos + jnp.asarray([0.0, 1e-3, 0.0]))
+    ox, oy, oz = jnp.meshgrid(
+        jnp.arange(-1, 2), jnp.arange(-1, 3), jnp.arange(-1, 2), indexing="ij"
+    )
+    cells = base + jnp.stack([ox, oy, oz], -1)
+    return block_at(world.grid, cells).astype(jnp.int32)
+
+
+def _towards(world: World, point: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Distance from the eye, and signed yaw and pitch from the current view, to a point."""
+    origin = eye(world.agent)
+    yaw, pitch = yaw_pitch_towards(origin, point)
+    return (
+        jnp.linalg.norm(point - origin),
+        wrap_degrees(yaw - world.agent.yaw),
+        pitch - world.agent.pitch,
+    )
+
+
+def observe(world: World, params: Params) -> dict[str, jax.Array]:
+    """The observation dict of one world (vmap for a batch)."""
+    agent, mobs = world.agent, world.mobs
+    alive = mobs.alive[0]
+    enemy = mobs_lib.centre(mobs)[0]
+    e_dist, e_yaw, e_pitch = _towards(world, enemy)
+    t_dist, t_yaw, t_pitch = _towards(world, target_point(world, params))
+    e_dist = jnp.where(alive, e_dist, NO_ENEMY_DISTANCE)
+    f32, i32 = jnp.float32, jnp.int32
+    return {
+        "enemy_alive": alive,
+        "enemy_close": alive & (e_dist <= params.observe_range),
+        "enemy_distance": e_dist.astype(f32),
+        "enemy_yaw": jnp.where(alive, e_yaw, 0.0).astype(f32),
+        "enemy_pitch": jnp.where(alive, e_pitch, 0.0).astype(f32),
+        "enemy_targeted": world.aim.enemy_targeted & alive,
+        "enemy_type": mobs.kind[0].astype(i32),
+        "enemy_health": jnp.where(alive, mobs.health[0], 0.0).astype(f32),
+        "health": agent.health.astype(f32),
+        "forward_state": agent.forward.astype(i32),
+        "strafe_state": agent.strafe.astype(i32),
+        "attack_state": agent.attacking.astype(i32),
+        "blocked": blocked(world),
+        "on_ground": agent.on_ground,
+        "surroundings": surroundings(world),
+        "inventory": agent.inventory.astype(i32),
+        "selected": agent.selected.astype(i32),
+        "aimed_block": world.aim.block.astype(i32),
+        "target_distance": t_dist.astype(f32),
+        "target_yaw": t_yaw.astype(f32),
+        "target_pitch": t_pitch.astype(f32),
+        "damage_dealt": world.events.damage_dealt.astype(f32),
+        "damage_taken": world.events.damage_taken.astype(f32),
+        "enemy_killed": world.events.enemy_killed,
+        "agent_died": world.events.agent_died,
+        "mission_over": world.mission_over,
+        "tick": world.tick.astype(i32),
+    }
+
+
+OBS_KEYS = (
+    "enemy_alive",
+    "enemy_close",
+    "enemy_distance",
+    "enemy_yaw",
+    "enemy_pitch",
+    "enemy_targeted",
+    "enemy_type",
+    "enemy_health",
+    "health",
+    "forward_state",
+    "strafe_state",
+    "attack_state",
+    "blocked",
+    "on_ground",
+    "surroundings",
+    "inventory",
+    "selected",
+    "aimed_block",
+    "target_distance",
+    "target_yaw",
+    "target_pitch",
+    "damage_dealt",
+    "damage_taken",
+    "enemy_killed",
+    "agent_died",
+    "mission_over",
+    "tick",
+)
+"""Every key `observe` returns (docs/interfaces.md)."""

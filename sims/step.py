@@ -1,0 +1,228 @@
+"""`step(world, command, params) -> world`: one simulator tick as a flat pipeline of subsystems.
+
+Order within a tick: settings and turning -> eye ray -> melee / mining / placing / crafting ->
+agent motion -> dropped items -> mobs -> arrows -> damage to the agent -> mission bookkeeping.
+A world whose mission is over is frozen: `step` returns it unchanged (with empty events).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sims import arrows as arrows_lib
+from sims import blocks
+from sims import constants as const
+from sims import mobs as mobs_lib
+from sims.agent import apply_settings, apply_turning, eye, walk
+from sims.combat import apply_damage, cooldown_scale, knockback_velocity
+from sims.commands import Command
+from sims.crafting import craft
+from sims.grid import unflat_index, write_cell
+from sims.physics import look_vector
+from sims.ray import cast, flat_cell, ray_box
+from sims.state import Agent, Aim, Events, Params, World
+
+
+def agent_box(agent: Agent) -> tuple[jax.Array, jax.Array]:
+    """The agent's box corners."""
+    w = const.AGENT_HALF_WIDTH
+    return agent.pos - jnp.asarray([w, 0.0, w]), agent.pos + jnp.asarray([w, const.AGENT_HEIGHT, w])
+
+
+def target_point(world: World, params: Params) -> jax.Array:
+    """The target point: the next unplaced blueprint block's centre, else the enemy's centre."""
+    done = world.blueprint_done
+    first = jnp.argmin(done)
+    cell_index = params.blueprint_cells[first]
+    has_target = (cell_index >= 0) & ~done[first]
+    cell = unflat_index(world.grid, jnp.maximum(cell_index, 0)).astype(jnp.float32) + 0.5
+    return jnp.where(has_target, cell, mobs_lib.centre(world.mobs)[0])
+
+
+def look(world: World, agent: Agent, params: Params) -> tuple[Aim, jax.Array]:
+    """Cast the eye ray; returns the Aim (enemy = mob slot 0) and every mob's distance along it."""
+    origin = eye(agent)
+    direction = look_vector(agent.yaw, agent.pitch)
+    hit = cast(world.grid, origin, direction, params.reach, const.RAY_STEPS)
+    lo, hi = mobs_lib.boxes(world.mobs)
+    t_mobs = jax.vmap(ray_box, in_axes=(None, None, 0, 0))(origin, direction, lo, hi)
+    t_mobs = jnp.where(world.mobs.alive, t_mobs, jnp.inf)
+    seen = (t_mobs < hit.distance) & (t_mobs <= hit.covered)
+    aim = Aim(
+        cell=flat_cell(world.grid, hit),
+        face=hit.face,
+        block=hit.block,
+        block_distance=hit.distance,
+        enemy_distance=t_mobs[0],
+        enemy_targeted=seen[0],
+    )
+    return aim, jnp.where(seen, t_mobs, jnp.inf)
+
+
+def _melee(world: World, agent: Agent, t_mobs: jax.Array, params: Params):
+    """The held attack swings every tick; the nearest mob on the ray within reach takes the hit."""
+    swing = agent.attacking == 1
+    nearest = jnp.argmin(t_mobs)
+    hits = swing & (t_mobs[nearest] <= params.attack_reach)
+    mobs = world.mobs
+    kind = mobs.kind[nearest]
+    amount = params.attack_damage * cooldown_scale(agent.since_swing, params.attack_cooldown)
+    amount = amount * (1.0 - const.ARMOR_REDUCTION * params.mob_armor[kind])
+    amount = jnp.where(hits, amount, 0.0)
+    health, hurt, last, dealt = apply_damage(
+        mobs.health[nearest],
+        mobs.hurt_time[nearest],
+        mobs.last_damage[nearest],
+        amount,
+        params.invulnerable_ticks,
+    )
+    away = mobs.pos[nearest] - agent.pos
+    kb = knockback_velocity(
+        mobs.vel[nearest],
+        jnp.stack([away[0], away[2]]),
+        params.knockback * params.mob_knockback_scale[kind],
+        mobs.on_ground[nearest],
+    )
+    landed = dealt > 0
+    mobs = mobs.replace(
+        health=mobs.health.at[nearest].set(health),
+        hurt_time=mobs.hurt_time.at[nearest].set(hurt),
+        last_damage=mobs.last_damage.at[nearest].set(last),
+        vel=mobs.vel.at[nearest].set(jnp.where(landed, kb, mobs.vel[nearest])),
+    )
+    agent = agent.replace(since_swing=jnp.where(swing, 0, agent.since_swing + 1).astype(jnp.int32))
+    dealt_enemy = jnp.where(nearest == 0, dealt, 0.0)
+    return mobs, agent, hits, dealt_enemy
+
+
+def _hurt_agent(agent: Agent, amount: jax.Array, source: jax.Array, params: Params):
+    """Damage the agent (invulnerability rule) and knock it away from `source` (x, z direction)."""
+    health, hurt, last, dealt = apply_damage(
+        agent.health, agent.hurt_time, agent.last_damage, amount, params.invulnerable_ticks
+    )
+    kb = knockback_velocity(agent.vel, source, params.knockback, agent.on_ground)
+    vel = jnp.where(dealt > 0, kb, agent.vel)
+    return agent.replace(health=health, hurt_time=hurt, last_damage=last, vel=vel), dealt
+
+
+def _advance(world: World, command: Command, params: Params) -> World:
+    agent = apply_settings(world.agent, command)
+    enemy_point = mobs_lib.centre(world.mobs)[0]
+    agent = apply_turning(
+        agent, command, params, enemy_point, world.mobs.alive[0], target_point(world, params)
+    )
+    aim, t_mobs = look(world, agent, params)
+    enemy_was_alive = world.mobs.alive[0] & (world.mobs.health[0] > 0)
+
+    mobs, agent, hit_mob, dealt = _melee(world, agent, t_mobs, params)
+    agent, mined = blocks.mine(agent, aim, ~hit_mob)
+    a_box = agent_box(agent)
+    m_box = mobs_lib.boxes(mobs)
+    place_index, placed = blocks.placement(
+        world.grid, agent, aim, command["place"] & ~mined, a_box, m_box, mobs.alive
+    )
+    inventory = agent.inventory.at[agent.selected].add(jnp.where(placed, -1, 0))
+    drop_item = const.DROP_ITEM[aim.block]
+    drop_at = unflat_index(world.grid, jnp.maximum(aim.cell, 0)).astype(jnp.float32) + 0.5
+    drops, inventory = blocks.spawn_drop(
+        world.drops, inventory, mined & (drop_item > 0), drop_item, drop_at
+    )
+    inventory, _ = craft(inventory, command["craft"])
+    agent = agent.replace(inventory=inventory)
+    write_index = jnp.where(mined, aim.cell, place_index)
+    write_value = jnp.where(mined, const.Block.AIR, agent.selected)
+    grid = write_cell(world.grid, write_index, write_value, (mined | placed) & ~world.mission_over)
+    bp_match = params.blueprint_cells == write_index
+    blueprint_done = jnp.where(
+        bp_match & (mined | placed), params.blueprint_blocks == write_value, world.blueprint_done
+    )
+
+    agent = walk(grid, agent, command, params)
+    drops, agent = blocks.update_drops(grid, drops, agent)
+
+    mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
+    mobs, attacks = mobs_lib.act(grid, mobs, agent.pos, world.tick, params)
+    noise = jax.random.normal(jax.random.fold_in(world.key, world.tick), (4,))
+    arrows = world.arrows
+    for m in range(mobs.alive.shape[0]):
+        arrows = arrows_lib.spawn(
+            arrows,
+            attacks.shoot[m],
+            attacks.arrow_start[m],
+            attacks.arrow_aim[m],
+            noise[:3],
+            params,
+        )
+    lo, hi = agent_box(agent)
+    arrows, arrow_hits, arrow_dirs = arrows_lib.fly(grid, arrows, lo, hi, params)
+
+    taken = jnp.asarray(0.0)
+    for m in range(mobs.alive.shape[0]):
+        away = agent.pos - mobs.pos[m]
+        agent, dealt_m = _hurt_agent(
+            agent, attacks.melee[m] + attacks.explosion[m], jnp.stack([away[0], away[2]]), params
+        )
+        taken = taken + dealt_m
+    u = jax.random.uniform(jax.random.fold_in(world.key, world.tick), (), minval=0.0, maxval=0.999)
+    arrow_damage = jnp.floor(
+        params.arrow_damage_min + u * (params.arrow_damage_max - params.arrow_damage_min + 1.0)
+    )
+    for a in range(arrows.alive.shape[0]):
+        agent, dealt_a = _hurt_agent(
+            agent,
+            jnp.where(arrow_hits[a], arrow_damage, 0.0),
+            jnp.stack([arrow_dirs[a, 0], arrow_dirs[a, 2]]),
+            params,
+        )
+        taken = taken + dealt_a
+    agent = agent.replace(hurt_time=jnp.maximum(agent.hurt_time - 1, 0))
+
+    enemy_killed = enemy_was_alive & (mobs.health[0] <= 0)
+    mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
+    agent_died = (world.agent.health > 0) & (agent.health <= 0)
+    tick = world.tick + 1
+    house_built = jnp.any(params.blueprint_cells >= 0) & jnp.all(blueprint_done)
+    over = (
+        (params.ends_on_enemy_death & ~mobs.alive[0])
+        | (agent.health <= 0)
+        | house_built
+        | (tick >= params.time_limit)
+    )
+    events = Events(
+        damage_dealt=dealt,
+        damage_taken=taken,
+        enemy_killed=enemy_killed,
+        agent_died=agent_died,
+        placed=placed,
+        mined=mined,
+    )
+    return World(
+        grid=grid,
+        agent=agent,
+        mobs=mobs,
+        arrows=arrows,
+        drops=drops,
+        aim=aim,
+        events=events,
+        blueprint_done=blueprint_done,
+        tick=tick,
+        mission=world.mission,
+        mission_over=over,
+        key=world.key,
+    )
+
+
+def empty_events() -> Events:
+    """Events of a step in which nothing happened."""
+    f, b = jnp.asarray(0.0), jnp.asarray(False)
+    return Events(damage_dealt=f, damage_taken=f, enemy_killed=b, agent_died=b, placed=b, mined=b)
+
+
+def step(world: World, command: Command, params: Params) -> World:
+    """Advance one world by one tick under `command` (a frozen world only clears its events)."""
+    new = _advance(world, command, params)
+    frozen = world.mission_over
+    old = world.replace(events=empty_events())
+    keep = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), old.replace(grid=new.grid), new)
+    return keep

@@ -1,0 +1,166 @@
+"""World generators: flat and walled arenas with obstacles and a pen, and seeded terrain with trees.
+
+Each builds the block grid with comparisons over the grid's coordinates (once per world, never per
+step) and returns the grid plus the agent's and the enemy's start.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from sims import constants as const
+
+B = const.Block
+
+
+def coordinates(shape: tuple[int, int, int]) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Broadcastable integer coordinate arrays x (X,1,1), y (1,Y,1), z (1,1,Z)."""
+    X, Y, Z = shape
+    return (
+        jnp.arange(X)[:, None, None],
+        jnp.arange(Y)[None, :, None],
+        jnp.arange(Z)[None, None, :],
+    )
+
+
+def flat_floor(shape: tuple[int, int, int]) -> jax.Array:
+    """Grass at y = 0 everywhere, air above."""
+    _, y, _ = coordinates(shape)
+    return jnp.broadcast_to(jnp.where(y == 0, B.GRASS, B.AIR), shape).astype(jnp.int8)
+
+
+def duel_positions(
+    key: jax.Array, shape, distance, jitter, margin: float
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Agent and enemy feet positions `distance` apart across the arena centre, and the agent's yaw
+    facing the enemy. Both stay `margin` blocks inside the grid's sides."""
+    X, _, Z = shape
+    k_off, k_ang = jax.random.split(key)
+    centre = jnp.asarray([X / 2, Z / 2])
+    angle = jax.random.uniform(k_ang, (), minval=-jnp.pi / 6, maxval=jnp.pi / 6)
+    offset = jax.random.uniform(k_off, (2,), minval=-jitter, maxval=jitter)
+    d = jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+    lo, hi = margin, jnp.asarray([X, Z]) - margin
+    agent = jnp.clip(centre - d * distance / 2 + offset, lo, hi)
+    enemy = jnp.clip(agent + d * distance, lo, hi)
+    agent = jnp.floor(agent) + 0.5  # cell centres keep the pen and obstacles aligned
+    enemy = jnp.floor(enemy) + 0.5
+    diff = enemy - agent
+    yaw = jnp.rad2deg(jnp.arctan2(-diff[0], diff[1]))
+    return agent, enemy, yaw
+
+
+def walled_arena(
+    key: jax.Array,
+    shape,
+    agent_xz: jax.Array,
+    enemy_xz: jax.Array,
+    n_obstacles: int,
+    walls: bool,
+    pen: bool,
+) -> jax.Array:
+    """Flat grass with an optional 3-high wall on the sides, a pen (a 1-block rim around the 3x3
+    cells centred on the agent) and obstacle pillars 2 high placed away from both starts."""
+    X, Y, Z = shape
+    grid = flat_floor(shape)
+    x, y, z = coordinates(shape)
+    if walls:
+        side = (x == 0) | (x == X - 1) | (z == 0) | (z == Z - 1)
+        grid = jnp.where(side & (y >= 1) & (y <= 3), B.WALL, grid)
+    ax, az = jnp.floor(agent_xz[0]).astype(jnp.int32), jnp.floor(agent_xz[1]).astype(jnp.int32)
+    ex, ez = jnp.floor(enemy_xz[0]).astype(jnp.int32), jnp.floor(enemy_xz[1]).astype(jnp.int32)
+    if pen:
+        ring = (jnp.maximum(jnp.abs(x - ax), jnp.abs(z - az)) == 2) & (y == 1)
+        grid = jnp.where(ring, B.WALL, grid)
+    if n_obstacles > 0:
+        cx, cz = jnp.meshgrid(jnp.arange(X), jnp.arange(Z), indexing="ij")
+        near_agent = jnp.maximum(jnp.abs(cx - ax), jnp.abs(cz - az)) <= 3
+        near_enemy = jnp.maximum(jnp.abs(cx - ex), jnp.abs(cz - ez)) <= 1
+        interior = (cx >= 2) & (cx <= X - 3) & (cz >= 2) & (cz <= Z - 3)
+        allowed = (interior & ~near_agent & ~near_enemy).reshape(-1)
+        picks = jax.random.choice(
+            key, X * Z, (n_obstacles,), replace=False, p=allowed / jnp.sum(allowed)
+        )
+        column = jnp.zeros(X * Z, bool).at[picks].set(True).reshape(X, 1, Z)
+        grid = jnp.where(column & (y >= 1) & (y <= 2), B.WALL, grid)
+    return grid.astype(jnp.int8)
+
+
+def heightmap(key: jax.Array, shape, base: int, amplitude: float) -> jax.Array:
+    """Ground height (number of solid cells) per column from a sum of random smooth waves."""
+    X, _, Z = shape
+    k_f, k_p, k_a = jax.random.split(key, 3)
+    n = 4
+    freq = jax.random.uniform(k_f, (n, 2), minval=0.15, maxval=0.5)
+    phase = jax.random.uniform(k_p, (n,), minval=0.0, maxval=2 * jnp.pi)
+    weight = jax.random.uniform(k_a, (n,), minval=0.5, maxval=1.0)
+    cx, cz = jnp.meshgrid(jnp.arange(X), jnp.arange(Z), indexing="ij")
+    waves = jnp.sin(
+        cx[None] * freq[:, 0, None, None] + cz[None] * freq[:, 1, None, None] + phase[:, None, None]
+    )
+    noise = jnp.sum(weight[:, None, None] * waves, axis=0) / jnp.sum(weight)
+    return (base + jnp.round(amplitude * noise)).astype(jnp.int32)
+
+
+def terrain_with_trees(
+    key: jax.Array, shape, site: tuple[int, int, int, int], ground: int, n_trees: int
+) -> jax.Array:
+    """Hilly grass/dirt/stone terrain, flattened to height `ground` over the rectangle
+    `site` = (x0, z0, x1, z1) inclusive, with `n_trees` trees (4 logs, leaves) outside the site."""
+    X, Y, Z = shape
+    k_h, k_t = jax.random.split(key)
+    height = heightmap(k_h, shape, ground, 2.0)
+    cx, cz = jnp.meshgrid(jnp.arange(X), jnp.arange(Z), indexing="ij")
+    x0, z0, x1, z1 = site
+    in_site = (cx >= x0) & (cx <= x1) & (cz >= z0) & (cz <= z1)
+    height = jnp.clip(jnp.where(in_site, ground, height), 1, Y - 7)
+    x, y, z = coordinates(shape)
+    h = height[:, None, :]
+    grid = jnp.where(
+        y < h - 3, B.STONE, jnp.where(y < h - 1, B.DIRT, jnp.where(y < h, B.GRASS, B.AIR))
+    )
+    if n_trees > 0:
+        margin = (cx >= 2) & (cx <= X - 3) & (cz >= 2) & (cz <= Z - 3)
+        near_site = (cx >= x0 - 2) & (cx <= x1 + 2) & (cz >= z0 - 2) & (cz <= z1 + 2)
+        allowed = (margin & ~near_site).reshape(-1)
+        picks = jax.random.choice(
+            k_t, X * Z, (n_trees,), replace=False, p=allowed / jnp.sum(allowed)
+        )
+        for i in range(n_trees):
+            tx, tz = picks[i] // Z, picks[i] % Z
+            g = height[tx, tz]
+            dx, dz = jnp.abs(x - tx), jnp.abs(z - tz)
+            trunk = (dx == 0) & (dz == 0) & (y >= g) & (y <= g + 3)
+            crown = ((dx <= 1) & (dz <= 1) & (y >= g + 2) & (y <= g + 3)) | (
+                (dx + dz <= 1) & (y == g + 4)
+            )
+            grid = jnp.where(trunk, B.LOG, jnp.where(crown & (grid == B.AIR), B.LEAVES, grid))
+    return grid.astype(jnp.int8)
+
+
+def house_blueprint(
+    x0: int, y0: int, z0: int, size: int = 5, wall_height: int = 2, roof: bool = True
+) -> tuple[tuple[int, int, int, int], ...]:
+    """A planks house on the square [x0, x0+size) x [z0, z0+size) on y0: walls with a door in
+    the middle of the -z wall, then a roof laid from the rim inward, so every block touches one
+    placed before it (or the ground)."""
+    out = []
+    door = (x0 + size // 2, y0, z0)
+    ring = [
+        (x, z)
+        for x in range(x0, x0 + size)
+        for z in range(z0, z0 + size)
+        if x in (x0, x0 + size - 1) or z in (z0, z0 + size - 1)
+    ]
+    for dy in range(wall_height):
+        for x, z in ring:
+            block = B.DOOR if (x, y0 + dy, z) == door else B.PLANKS
+            out.append((x, y0 + dy, z, int(block)))
+    if roof:
+        top = y0 + wall_height
+        cells = [(x, z) for x in range(x0, x0 + size) for z in range(z0, z0 + size)]
+        depth = [min(x - x0, x0 + size - 1 - x, z - z0, z0 + size - 1 - z) for x, z in cells]
+        for _, (x, z) in sorted(zip(depth, cells, strict=True), key=lambda p: p[0]):
+            out.append((x, top, z, int(B.PLANKS)))
+    return tuple(out)
