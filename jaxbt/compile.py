@@ -506,18 +506,20 @@ class _Tick:
         )
 
     def _trace(self) -> Trace:
-        ticked = [jnp.asarray(t, bool) for t in self.ticked]
-        status = [
-            jnp.asarray(_where(t, s.code(), 0), STATUS_DTYPE)
-            for t, s in zip(self.ticked, self.st, strict=True)
-        ]
+        # Stack the booleans, then derive every code in one vector expression: cheap to compile.
+        ticked = _stack(self.ticked, bool)
+        succ = _stack([s.succ for s in self.st], bool)
+        run = _stack([s.run for s in self.st], bool)
+        code = jnp.where(succ, jnp.int8(SUCCESS), jnp.where(run, jnp.int8(RUNNING),
+                                                            jnp.int8(FAILURE)))
+        status = jnp.where(ticked, code, jnp.int8(0))
         learning = dict(self.learning)
         for i in self.layout.learning:  # learning nodes under statically unticked branches
             node = self.infos[i].node
             if node.name not in learning:
                 key = self.keys[self.layout.learning.index(i)]
                 learning[node.name] = _idle_learning_trace(self.tree, node, self.params, key)
-        return Trace(_stack(ticked, bool), _stack(status, STATUS_DTYPE), learning)
+        return Trace(ticked, status, learning)
 
 
 def _count(xs: Any) -> Any:
