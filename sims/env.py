@@ -125,7 +125,7 @@ FIGHT_ACTIONS = DiscreteActions.of(
     [
         ("move forward", commands.move_forward()),
         ("move backward", commands.move_backward()),
-        ("stop move", commands.stop_move()),
+        ("stop move", commands.make(forward=0)),  # strafe has its own stop (Malmö 'move 0')
         ("move left", commands.move_left()),
         ("move right", commands.move_right()),
         ("stop strafe", commands.stop_strafe()),
