@@ -24,8 +24,9 @@ def _obs(key: jax.Array, t: jax.Array, hit: jax.Array) -> dict[str, jax.Array]:
             "hit": hit.astype(jnp.float32)}
 
 
-def side_world(length: int = 8) -> FunctionalWorlds:
-    """The side-choosing world (see the module docstring); state = (key, t, current obs)."""
+def side_world(length: int = 8, end_on_miss: bool = False) -> FunctionalWorlds:
+    """The side-choosing world (see the module docstring); state = (key, current obs).
+    `end_on_miss`: a move to the wrong side ends the mission (terminated)."""
 
     def reset(key):
         k_obs, k_next = jax.random.split(key)
@@ -40,7 +41,8 @@ def side_world(length: int = 8) -> FunctionalWorlds:
         hit = jnp.where(move == 0, 0.0, jnp.where(move == obs["side"], 1.0, -1.0))
         t = obs["t"] + 1
         nxt = _obs(k_obs, t, hit)
-        return nxt, (k_next, nxt), jnp.asarray(False), t >= length
+        terminated = jnp.asarray(end_on_miss) & (hit < 0)
+        return nxt, (k_next, nxt), terminated, ~terminated & (t >= length)
 
     return FunctionalWorlds(reset, step, {"move": jnp.zeros((), jnp.int32)}, time_limit=length)
 

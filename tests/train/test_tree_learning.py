@@ -1,0 +1,128 @@
+"""Learning through the tree end to end on the side world (train.tree_probes): two nodes in one
+tree learn at once (one DQN, one PPO), masks hold during training rollouts, frozen nodes stay
+bit-identical, and one node's parameters move into another tree."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from jaxbt import Condition, Sequence
+from train import tree_probes as tp
+from train.checkpoint import MetaMismatchError
+from train.dqn import DQNConfig
+from train.evaluate import evaluate_learned, evaluate_tree
+from train.ppo import PPOConfig
+from train.tree_learners import NodeLearner
+from train.tree_train import (
+    TreeConfig,
+    TreeLearningSetup,
+    load_node_params,
+    make_tree_trainer,
+    save_node_params,
+    train_tree,
+)
+
+DQN = DQNConfig(widths=(16,), learning_rate=3e-3, batch_size=64, gradient_steps=4,
+                learning_starts=128, target_update_interval=256, exploration_fraction=0.3)
+PPO = PPOConfig(widths=(16,), learning_rate=1e-2, num_minibatches=2, update_epochs=2,
+                ent_coef=0.0, anneal_lr=False)
+CONFIG = TreeConfig(num_worlds=16, rollout_steps=8, total_steps=16 * 8 * 30,
+                    updates_per_call=10, pool_size=16)
+WORLD = tp.side_world(8)
+THRESHOLD = 7.0  # mean mission reward of 8 ticks (perfect: 8, random: 0)
+
+
+@pytest.fixture(scope="module")
+def trained_pair():
+    """A (DQN) acts where `zone` is set, B (PPO) elsewhere; both trained in one run."""
+    setup = TreeLearningSetup(
+        tp.two_node_tree("A", "B"), WORLD,
+        {"A": NodeLearner(DQN, tp.hit_reward), "B": NodeLearner(PPO, tp.hit_reward)},
+        CONFIG, mission_reward=tp.hit_reward)
+    return train_tree(setup, jax.random.key(0), progress=False)
+
+
+def test_two_nodes_learn_at_once_dqn_and_ppo(trained_pair):
+    result = trained_pair
+    ev = evaluate_learned(result.trainer, result.params, tp.hit_reward, 64, jax.random.key(1))
+    assert ev.summary()["reward"]["mean"] >= THRESHOLD
+    assert (ev.steps == 8).all()
+    untrained = result.trainer.init_params(jax.random.key(5))
+    ev0 = evaluate_learned(result.trainer, untrained, tp.hit_reward, 64, jax.random.key(1))
+    assert ev0.summary()["reward"]["mean"] < THRESHOLD  # the threshold needs learning
+    h = result.history
+    assert len(h["update"]) == CONFIG.num_updates
+    for name in ("A", "B"):
+        returns = h[f"tree/{name}/episode_return"]
+        assert np.isfinite(returns).any()
+        assert np.isfinite(h[f"tree/{name}/loss"]).all()
+        assert 0.2 < np.nanmean(h[f"tree/{name}/ticked"]) < 0.8  # each acts about half
+    assert np.nanmean(h["tree/mission/episode_return"][-5:]) >= THRESHOLD - 1.0
+
+
+def test_frozen_node_is_bit_identical_and_other_trains(trained_pair, tmp_path):
+    """A loaded from the trained pair and frozen; B starts afresh and trains."""
+    path = save_node_params(tmp_path / "a.jbt", trained_pair.trainer, "A",
+                            trained_pair.params["A"])
+    a_params = load_node_params(path, trained_pair.trainer, "A")
+    setup = TreeLearningSetup(
+        tp.two_node_tree("A", "B"), WORLD,
+        {"A": NodeLearner(DQN, tp.hit_reward, frozen=True, init_params=a_params),
+         "B": NodeLearner(DQN, tp.hit_reward)},
+        CONFIG.replace(total_steps=16 * 8 * 10))
+    trainer = make_tree_trainer(setup)
+    state0 = jax.jit(trainer.init)(jax.random.key(2))
+    state, _ = jax.jit(trainer.update)(state0)
+    for a, b in zip(jax.tree.leaves(state.params["A"]), jax.tree.leaves(a_params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    moved = [not np.array_equal(a, b) for a, b in zip(
+        jax.tree.leaves(state.params["B"]), jax.tree.leaves(state0.params["B"]), strict=True)]
+    assert any(moved)
+    assert state.nodes["A"].opt_state is None and state.nodes["A"].buffer is None
+
+
+def test_node_params_reused_in_another_tree(trained_pair, tmp_path):
+    """The trained A, saved and loaded into a tree where the node is ticked every tick."""
+    path = save_node_params(tmp_path / "a.jbt", trained_pair.trainer, "A",
+                            trained_pair.params["A"])
+    other = make_tree_trainer(TreeLearningSetup(
+        tp.side_tree("A"), WORLD, {"A": NodeLearner(DQN, tp.hit_reward, frozen=True)},
+        CONFIG))
+    params = load_node_params(path, other, "A")
+    ev = evaluate_tree(other.tree, other.greedy_params({"A": params}), WORLD, tp.hit_reward,
+                       32, jax.random.key(3))
+    assert ev.summary()["reward"]["mean"] >= THRESHOLD
+    wider = make_tree_trainer(TreeLearningSetup(
+        tp.side_tree("A"), WORLD, {"A": NodeLearner(DQN.replace(widths=(32,)), tp.hit_reward)},
+        CONFIG))
+    with pytest.raises(MetaMismatchError, match="network"):
+        load_node_params(path, wider, "A")
+
+
+@pytest.mark.parametrize("algorithm", [DQN.replace(exploration_fraction=1.0), PPO])
+def test_masked_action_never_chosen_in_training_rollouts(algorithm):
+    """`move left` is masked where `zone` is set; exploring rollouts never pick it there."""
+    not_zone = Condition("not zone?", lambda obs, bb: ~obs["zone"])
+    tree = Sequence([Condition("always?", lambda obs, bb: True),
+                     tp.side_node("S", masks=(not_zone, None))])
+    setup = TreeLearningSetup(tree, WORLD, {"S": NodeLearner(algorithm, tp.hit_reward)},
+                              CONFIG.replace(total_steps=16 * 8 * 10))
+    trainer = make_tree_trainer(setup)
+    state = jax.jit(trainer.init)(jax.random.key(4))
+    params = trainer.act_params(state.params, {"S": 1.0})  # epsilon 1 / sampling
+    run = jax.jit(trainer.rollout.run)
+    carry, actions, masks, valid = state.carry, [], [], []
+    for k in jax.random.split(jax.random.key(5), 5):
+        carry, (emitted, _) = run(params, carry, state.pool, k)
+        tr = emitted["S"].transition
+        actions.append(np.asarray(tr.action))
+        masks.append(np.asarray(tr.mask))
+        valid.append(np.asarray(emitted["S"].valid))
+    action, mask, valid = (np.concatenate(x) for x in (actions, masks, valid))
+    chosen_allowed = np.take_along_axis(mask, action[..., None], axis=-1)[..., 0]
+    assert valid.sum() > 500
+    assert chosen_allowed[valid].all()
+    assert (~mask[valid][:, 0]).sum() > 100  # the mask was often active
+    assert (action[valid] == 0).sum() > 50  # and left was still chosen where allowed
