@@ -506,10 +506,9 @@ class _Tick:
         )
 
     def _trace(self) -> Trace:
-        # Stack the booleans, then derive every code in one vector expression: cheap to compile.
-        ticked = _stack(self.ticked, bool)
-        succ = _stack([s.succ for s in self.st], bool)
-        run = _stack([s.run for s in self.st], bool)
+        ticked = _bit_vector(self.ticked)
+        succ = _bit_vector([s.succ for s in self.st])
+        run = _bit_vector([s.run for s in self.st])
         code = jnp.where(succ, jnp.int8(SUCCESS), jnp.where(run, jnp.int8(RUNNING),
                                                             jnp.int8(FAILURE)))
         status = jnp.where(ticked, code, jnp.int8(0))
@@ -520,6 +519,28 @@ class _Tick:
                 key = self.keys[self.layout.learning.index(i)]
                 learning[node.name] = _idle_learning_trace(self.tree, node, self.params, key)
         return Trace(ticked, status, learning)
+
+
+def _bit_vector(flags: list[Bool]) -> jax.Array:
+    """Stack per-node booleans cheaply: pack them 32 to a word in one elementwise pass, then
+    unpack the words in one vectorised pass. Stacking scalars directly makes XLA emit one kernel
+    per node (a minor-axis concatenate under vmap), which is slow to compile and to run."""
+    n = len(flags)
+    if n == 0:
+        return jnp.zeros((0,), bool)
+    words = []
+    for start in range(0, n, 32):
+        word: Any = jnp.uint32(0)
+        for bit, flag in enumerate(flags[start:start + 32]):
+            if flag is True:
+                word = word | jnp.uint32(1 << bit)
+            elif flag is not False:
+                word = word | (jnp.asarray(flag, jnp.uint32) << jnp.uint32(bit))
+        words.append(jnp.asarray(word, jnp.uint32))
+    packed = jnp.stack(words)
+    shifts = jnp.arange(32, dtype=jnp.uint32)
+    bits = (packed[:, None] >> shifts[None, :]) & jnp.uint32(1)
+    return bits.reshape(-1)[:n].astype(bool)
 
 
 def _count(xs: Any) -> Any:
