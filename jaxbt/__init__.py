@@ -41,16 +41,17 @@ from jaxbt.nodes import (
     act,
     iter_nodes,
 )
+from jaxbt.reference import ReferenceTree, reference
 from jaxbt.status import FAILURE, INVALID, RUNNING, SUCCESS, Status
 
 __all__ = [
-    "Action", "ActionResult", "CompiledTree", "LearningTrace", "NodeInfo", "TickOut", "Trace",
-    "TreeState", "action_space", "compile", "flatten_observation", "observation_space",
-    "uniform_policy", "Composite", "Condition", "Decorator", "Entry", "FAILURE",
-    "FailureIsRunning", "FailureIsSuccess", "Fallback", "Feature", "ForceFailure", "ForceSuccess",
-    "Forget", "Guard", "INVALID", "Inverter", "IsKnown", "LearningAction", "LearningControl",
-    "LearningNode", "Node", "Parallel", "RUNNING", "Remember", "Repeat", "Retry",
-    "RunningIsFailure", "RunningIsSuccess", "SUCCESS", "Selector", "Sequence", "Status",
-    "StatusMap", "SubTree", "SuccessIsFailure", "SuccessIsRunning", "Timeout", "TreeError", "act",
-    "iter_nodes",
+    "Action", "ActionResult", "CompiledTree", "Composite", "Condition", "Decorator", "Entry",
+    "FAILURE", "FailureIsRunning", "FailureIsSuccess", "Fallback", "Feature", "ForceFailure",
+    "ForceSuccess", "Forget", "Guard", "INVALID", "Inverter", "IsKnown", "LearningAction",
+    "LearningControl", "LearningNode", "LearningTrace", "Node", "NodeInfo", "Parallel", "RUNNING",
+    "ReferenceTree", "Remember", "Repeat", "Retry", "RunningIsFailure", "RunningIsSuccess",
+    "SUCCESS", "Selector", "Sequence", "Status", "StatusMap", "SubTree", "SuccessIsFailure",
+    "SuccessIsRunning", "TickOut", "Timeout", "Trace", "TreeError", "TreeState", "act",
+    "action_space", "compile", "flatten_observation", "iter_nodes", "observation_space",
+    "reference", "uniform_policy",
 ]
