@@ -111,13 +111,14 @@ class DQNConfig:
 
     @classmethod
     def cartpole(cls, **changes: Any) -> DQNConfig:
-        """Settings that solve gymnax CartPole-v1 quickly on a CPU."""
+        """Settings that solve gymnax CartPole-v1 on a CPU in 160k steps (8 envs, one gradient
+        step per 4 env steps, learning rate annealed to 0 so the final policy settles)."""
         base = cls(
-            total_timesteps=60_000, num_envs=4, buffer_size=50_000, learning_rate=1e-3,
-            batch_size=64, gamma=0.99, learning_starts=1000, train_freq=1, gradient_steps=1,
-            target_update_interval=500, tau=1.0, exploration_fraction=0.2,
+            total_timesteps=160_000, num_envs=8, buffer_size=50_000, learning_rate=1e-3,
+            anneal_lr=True, batch_size=64, gamma=0.99, learning_starts=1000, train_freq=1,
+            gradient_steps=2, target_update_interval=500, tau=1.0, exploration_fraction=0.2,
             exploration_final_eps=0.02, double_q=True, dueling=False, max_grad_norm=10.0,
-            widths=(64, 64), activation="relu", updates_per_call=100,
+            widths=(64, 64), activation="relu", updates_per_call=500,
         )
         return base.replace(**changes)
 

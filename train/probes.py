@@ -3,16 +3,18 @@ must get right and has values known in closed form.
 
 | probe | episode | reward | what it checks |
 |---|---|---|---|
-| ConstantReward | 1 step, obs 0 | +1 | value learning at all: V = 1 |
+| ConstantReward | 1 step, obs 1 | +1 | value learning at all: V = 1 |
 | ObsReward | 1 step, obs +-1 at random | obs | value depends on obs: V(o) = o |
-| TwoStep | 2 steps, obs 0 then 1 | 0 then +1 | discounting: V(0) = gamma, V(1) = 1 |
-| ActionReward | 1 step, obs 0, 2 actions | +1 for action 1, -1 for 0 | policy / Q(a) = [-1, 1] |
+| TwoStep | 2 steps, obs -1 then 1 | 0 then +1 | discounting: V(-1) = gamma, V(1) = 1 |
+| ActionReward | 1 step, obs 1, 2 actions | +1 for action 1, -1 for 0 | policy / Q(a) = [-1, 1] |
 | ObsActionReward | 1 step, obs +-1, 2 actions | +1 if action matches obs | conditioning on obs |
 | MaskedReward | 1 step, 3 actions, action 2 masked | [0, 0.5, 1] | masks: best allowed is 1 |
 | MultiDiscreteReward | 1 step, actions (2, 3) | 0.5 [a0 = 1] + 0.5 [a1 = 2] | multi-discrete |
 | Truncated | never terminates, truncated at 4 steps | +1 | bootstrapping: V = 1 / (1 - gamma) |
 
-All are unbatched functional envs (see `train.envs`); parameters are unused (None).
+All are unbatched functional envs (see `train.envs`); parameters are unused (None). A constant
+observation is 1, not 0: a zero input to a ReLU net with zero-initialised biases leaves only the
+output bias trainable, which tests the optimiser's step size rather than the algorithm.
 """
 
 from __future__ import annotations
@@ -55,13 +57,16 @@ class _Probe:
                 jnp.asarray(True), jnp.asarray(False), {})
 
 
+CONSTANT_OBS = 1.0
+
+
 def _random_sign(key: jax.Array) -> jax.Array:
     return jnp.where(jax.random.bernoulli(key), 1.0, -1.0)
 
 
 class ConstantReward(_Probe):
     def reset(self, key, params=None):
-        return self._start(jnp.zeros(()))
+        return self._start(jnp.asarray(CONSTANT_OBS))
 
     def step(self, key, state, action, params=None):
         return self._end(state, 1.0)
@@ -77,7 +82,7 @@ class ObsReward(_Probe):
 
 class TwoStep(_Probe):
     def reset(self, key, params=None):
-        return self._start(jnp.zeros(()))
+        return self._start(-jnp.ones(()))
 
     def step(self, key, state, action, params=None):
         t = state.t + 1
@@ -91,7 +96,7 @@ class ActionReward(_Probe):
     n_actions = 2
 
     def reset(self, key, params=None):
-        return self._start(jnp.zeros(()))
+        return self._start(jnp.asarray(CONSTANT_OBS))
 
     def step(self, key, state, action, params=None):
         return self._end(state, jnp.where(action == 1, 1.0, -1.0))
@@ -115,7 +120,7 @@ class MaskedReward(_Probe):
     rewards = (0.0, 0.5, 1.0)
 
     def reset(self, key, params=None):
-        return self._start(jnp.zeros(()))
+        return self._start(jnp.asarray(CONSTANT_OBS))
 
     def action_mask(self, state: ProbeState, params: Any = None) -> jax.Array:
         return jnp.array([True, True, False])
@@ -131,7 +136,7 @@ class MultiDiscreteReward(_Probe):
         return gymnasium.spaces.MultiDiscrete(list(self.nvec))
 
     def reset(self, key, params=None):
-        return self._start(jnp.zeros(()))
+        return self._start(jnp.asarray(CONSTANT_OBS))
 
     def step(self, key, state, action, params=None):
         reward = 0.5 * (action[0] == 1) + 0.5 * (action[1] == 2)
@@ -144,7 +149,7 @@ class Truncated(_Probe):
     limit = 4
 
     def reset(self, key, params=None):
-        return self._start(jnp.zeros(()))
+        return self._start(jnp.asarray(CONSTANT_OBS))
 
     def step(self, key, state, action, params=None):
         t = state.t + 1
