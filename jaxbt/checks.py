@@ -33,9 +33,24 @@ class LeafContext:
         self.values = {e.name: jax.ShapeDtypeStruct(e.shape, e.dtype) for e in entries}
         self.known = {e.name: jax.ShapeDtypeStruct((), np.bool_) for e in entries}
         self.command = {k: _spec(v) for k, v in command.items()}
+        self.cache: dict[str, Any] = {}
+
+    def prefetch(self, leaves: list[tuple[str, Callable]]) -> None:
+        """Trace many leaves in one eval_shape (much faster than one each for big trees).
+        If any leaf fails, nothing is cached and `trace` finds the culprit leaf by leaf."""
+        def run(obs, values, known):
+            return [fn(obs, BlackboardView(values, known, path)) for path, fn in leaves]
+        try:
+            outs = jax.eval_shape(run, self.obs, self.values, self.known)
+        except Exception:  # attributed to its leaf by `trace`
+            return
+        self.cache = {path: out for (path, _), out in zip(leaves, outs, strict=True)}
 
     def trace(self, path: str, fn: Callable, what: str) -> Any:
         """eval_shape fn(obs, bb), turning any failure into an error naming `path`."""
+        if path in self.cache:
+            return self.cache[path]
+
         def run(obs, values, known):
             return fn(obs, BlackboardView(values, known, path))
         try:

@@ -203,6 +203,7 @@ def compile(  # noqa: A001 - the contract names it compile
     layout = build_layout(tree, blackboard)
     template = {k: jnp.asarray(v) for k, v in (command or {}).items()}
     ctx = LeafContext(obs, layout.entries, template)
+    ctx.prefetch([leaf for info in layout.nodes for leaf in _leaf_fns(info)])
     for info in layout.nodes:
         _check_node(ctx, info)
     learning_names = {layout.nodes[i].name for i in layout.learning}
@@ -236,6 +237,19 @@ def _check_node(ctx: LeafContext, info: NodeInfo) -> None:
         for j, m in enumerate(_flat_masks(node)):
             if m is not None:
                 check_condition(ctx, f"{path}/mask[{j}]:{m.name}", m)
+
+
+def _leaf_fns(info: NodeInfo) -> list[tuple[str, Callable]]:
+    """The (path, fn) of every function a node calls, with the paths _check_node uses."""
+    node, path = info.node, info.path
+    if isinstance(node, (Condition, Action, Remember)):
+        return [(path, node.fn)]
+    if isinstance(node, LearningNode):
+        fns = [(f"{path}/observation[{j}]:{f.name}", f.fn) for j, f in enumerate(node.observation)]
+        fns += [(f"{path}/mask[{j}]:{m.name}", m.fn)
+                for j, m in enumerate(_flat_masks(node)) if m is not None]
+        return fns
+    return []
 
 
 def _flat_masks(node: LearningNode) -> tuple[Condition | None, ...]:
