@@ -1,0 +1,103 @@
+"""An experiment's results folder: the table (Markdown and JSON), per-mission results, learning
+curves (Figure 16) and per-mission box plots (Figures 17-19)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from train.plots import new_figure, plot_learning_curve, save_figure
+
+METRICS = ("reward", "health", "steps")
+_TITLES = {"reward": "Reward", "health": "Health remaining", "steps": "Step count"}
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.2f}" if abs(x) < 1e6 else f"{x:.3g}"
+
+
+def table_markdown(rows: Sequence[Mapping[str, Any]], title: str | None = None) -> str:
+    """Table 3's layout: per configuration reward, health and steps as max/min/mean, plus the
+    training steps."""
+    head = ["Configuration"] + [f"{_TITLES[m]} {s}" for m in METRICS for s in ("max", "min",
+                                                                               "mean")]
+    head.append("Training steps")
+    lines = [] if title is None else [f"**{title}**", ""]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [str(r["configuration"])]
+        for m in METRICS:
+            cells += [_fmt(r[m][s]) for s in ("max", "min", "mean")]
+        cells.append(f"{int(r.get('training_steps', 0)):,}" if r.get("training_steps") else "-")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(results: Sequence[Any], path: Path, window: int = 20) -> Path | None:
+    """Figure 16: mission return during training against world ticks, one line per learned
+    configuration (DQN and PPO in two panels)."""
+    learned = [r for r in results if r.curve.get("env_steps")]
+    if not learned:
+        return None
+    figure, ax = new_figure(11.0, 4.5)
+    figure.clear()
+    axes = figure.subplots(1, 2, sharey=True)
+    for panel, kind in zip(axes, ("dqn", "ppo"), strict=True):
+        for r in learned:
+            if r.config.kind != kind:
+                continue
+            plot_learning_curve(np.asarray(r.curve["env_steps"]),
+                                np.asarray(r.curve["mission_return"]), ax=panel,
+                                label=r.config.name, window=window)
+        panel.set_title(f"{kind.upper()} nodes: mission return while training")
+        panel.set_xlabel("world ticks (all worlds)")
+        panel.legend(fontsize=7)
+    axes[0].set_ylabel("mean mission return (Table 2 reward)")
+    return save_figure(figure, path)
+
+
+def plot_boxes(results: Sequence[Any], metric: str, path: Path) -> Path:
+    """Figures 17-19: one box per configuration over its evaluation missions."""
+    figure, ax = new_figure(max(6.0, 0.7 * len(results)), 4.5)
+    data = [np.asarray(getattr(r.evaluation, metric), np.float64) for r in results]
+    ax.boxplot(data, showmeans=True)
+    ax.set_xticks(range(1, len(results) + 1), [r.config.name for r in results], rotation=60,
+                  ha="right", fontsize=8)
+    ax.set_ylabel(_TITLES[metric])
+    ax.set_title(f"{_TITLES[metric]} over {len(data[0])} evaluation missions")
+    ax.grid(axis="y", alpha=0.3)
+    return save_figure(figure, path)
+
+
+def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) -> dict[str, Path]:
+    """Write table.md, table.json, episodes.json and the figures into `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [r.row() for r in results]
+    paths = {"table.json": out / "table.json", "table.md": out / "table.md",
+             "episodes.json": out / "episodes.json"}
+    paths["table.json"].write_text(json.dumps({**meta, "rows": rows}, indent=2) + "\n")
+    note = ""
+    if meta.get("command"):
+        note = f"Made by `{meta['command']}`.\n\n"
+    overrides = meta.get("overrides")
+    if overrides is not None:
+        note += f"Scenario `{meta.get('scenario')}` with overrides `{dict(overrides)}`.\n\n"
+    paths["table.md"].write_text(note + table_markdown(rows, f"{meta.get('experiment')}: "
+                                                             "evaluation over missions"))
+    episodes = {r.config.name: {m: np.asarray(getattr(r.evaluation, m)).tolist()
+                                for m in (*METRICS, "terminated")} for r in results}
+    paths["episodes.json"].write_text(json.dumps(episodes) + "\n")
+    curves = plot_curves(results, out / "learning_curves.png")
+    if curves is not None:
+        paths["learning_curves.png"] = curves
+    for m in METRICS:
+        paths[f"box_{m}.png"] = plot_boxes(results, m, out / f"box_{m}.png")
+    return paths
+
+
+__all__ = ["METRICS", "plot_boxes", "plot_curves", "table_markdown", "write_results"]

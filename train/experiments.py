@@ -1,0 +1,409 @@
+"""The thesis's experiments as runnable registries: Experiment 1 (Section 4, Table 3).
+
+    rows = run_experiment("exp1", "results/exp1", budget="quick")
+
+trains every learned configuration of Table 3 through its tree (`train.tree_train`), evaluates
+every configuration (learned, Manual, Random) over 50 missions with Table 2's reward applied
+after each tick (`train.evaluate`), and writes the results folder:
+
+- `table.md`, `table.json` (one row per configuration: reward, health and steps, each
+  {"max", "min", "mean"}, and the number of training steps), `episodes.json` (per mission);
+- `learning_curves.png` (Figure 16), `box_reward.png`, `box_health.png`, `box_steps.png`
+  (Figures 17-19);
+- `checkpoints/<configuration>.jbt` (each learned node's parameters) and `logs/<configuration>/`
+  (training metrics as CSV and TensorBoard).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from train import thesis_trees as tt
+from train.checkpoint import read_checkpoint_info, save_params
+from train.dqn import DQNConfig
+from train.evaluate import EvalResult, evaluate_learned, evaluate_tree
+from train.ppo import PPOConfig
+from train.rewards import fight_reward
+from train.tree_env import SimWorlds
+from train.tree_learners import NodeLearner
+from train.tree_train import (
+    TreeConfig,
+    TreeLearningSetup,
+    TreeTrainer,
+    load_node_params,
+    make_tree_trainer,
+    node_meta,
+    train_tree,
+)
+
+KINDS = ("dqn", "ppo", "manual", "random")
+
+
+class ExperimentError(ValueError):
+    """An unknown experiment, configuration or budget, or settings that cannot work."""
+
+
+# ---------------------------------------------------------------- configurations
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One row of Table 3: how the Fight node chooses (dqn, ppo, random) or the manual tree,
+    with the node's observation and action sets (`train.thesis_trees`)."""
+
+    name: str
+    kind: str
+    observation: str = "5 obs"
+    actions: str = "9 actions"
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ExperimentError(f"configuration {self.name!r}: kind must be one of {KINDS}, "
+                                  f"got {self.kind!r}")
+        if self.observation not in tt.OBSERVATION_NAMES:
+            raise ExperimentError(f"configuration {self.name!r}: unknown observation "
+                                  f"{self.observation!r}; known: {tt.OBSERVATION_NAMES}")
+        if self.actions not in tt.ACTION_SET_NAMES:
+            raise ExperimentError(f"configuration {self.name!r}: unknown action set "
+                                  f"{self.actions!r}; known: {tt.ACTION_SET_NAMES}")
+        if self.kind == "dqn" and self.actions == "multi":
+            raise ExperimentError(f"configuration {self.name!r}: DQN takes a Discrete action "
+                                  "set here (the thesis trained 'multi' with PPO only)")
+
+    @property
+    def learned(self) -> bool:
+        return self.kind in ("dqn", "ppo")
+
+    @property
+    def slug(self) -> str:
+        """A file-name form of the name: 'DQN 5 obs' -> 'dqn_5_obs'."""
+        return re.sub(r"[^a-z0-9]+", "_", self.name.lower()).strip("_")
+
+    def tree(self):
+        """The tree description: Figure 13 for Manual, else Figure 15 with this node."""
+        if self.kind == "manual":
+            return tt.manual_tree()
+        return tt.learning_tree(self.observation, self.actions)
+
+
+EXP1: tuple[Configuration, ...] = (
+    Configuration("DQN", "dqn", "3 obs"),
+    Configuration("DQN 5 obs", "dqn", "5 obs"),
+    Configuration("DQN continuous", "dqn", "continuous"),
+    Configuration("DQN 4 obs continuous", "dqn", "4 obs continuous"),
+    Configuration("DQN 8 move", "dqn", "5 obs", "8 move"),
+    Configuration("DQN 8 move stop", "dqn", "5 obs", "8 move stop"),
+    Configuration("PPO", "ppo", "3 obs"),
+    Configuration("PPO 5 obs", "ppo", "5 obs"),
+    Configuration("PPO continuous", "ppo", "continuous"),
+    Configuration("PPO 4 obs continuous", "ppo", "4 obs continuous"),
+    Configuration("PPO multi", "ppo", "5 obs", "multi"),
+    Configuration("Manual", "manual"),
+    Configuration("Random", "random", "5 obs"),
+    Configuration("Random multi", "random", "5 obs", "multi"),
+)
+"""Table 3's rows, in the thesis's order."""
+
+EXPERIMENTS: dict[str, tuple[Configuration, ...]] = {"exp1": EXP1}
+
+
+def configuration(name: str, experiment: str = "exp1") -> Configuration:
+    """One configuration of an experiment by its Table 3 name (case-insensitive; '_' = ' ')."""
+    configs = experiment_configurations(experiment)
+    wanted = name.lower().replace("_", " ").strip()
+    for c in configs:
+        if c.name.lower() == wanted:
+            return c
+    raise ExperimentError(f"{experiment}: unknown configuration {name!r}; known: "
+                          f"{[c.name for c in configs]}")
+
+
+def experiment_configurations(experiment: str) -> tuple[Configuration, ...]:
+    if experiment not in EXPERIMENTS:
+        raise ExperimentError(f"unknown experiment {experiment!r}; known: {sorted(EXPERIMENTS)}")
+    return EXPERIMENTS[experiment]
+
+
+# ---------------------------------------------------------------- the arena
+
+EXP1_OVERRIDES: dict[str, Any] = {
+    "attack_reach": 3.5,
+    "skeleton_near": 2.5,
+    "knockback": 0.1,
+    "skeleton_shoot_interval": 120,
+}
+"""`skeleton_arena` parameters changed for Experiment 1, so that Figure 13 wins as it did in the
+thesis (Table 3: Manual kills the skeleton in every mission). With the simulator's defaults no
+tree we tried can: the skeleton backs off below 4 blocks while a hit reaches 3 from the eye (so
+`enemy in range?`, < 3.5, rarely means a hit can land), each hit knocks it ~3 blocks away, a
+held attack deals 0.42 per 10 ticks, and an arrow lands on the strafing agent every 40 ticks
+(2-4 damage), so Figure 13 dies after ~300 ticks having dealt ~5 of the skeleton's 20 (50 of 50
+missions lost). Here a hit reaches 3.5 (the thesis's range), the skeleton stops backing off at
+2.5 (the thesis's safe distance), knock-back is a quarter and the skeleton shoots every 6 s.
+The attack cool-down is Minecraft's: a held attack still deals 0.42 per 10 ticks and a released
+then pressed one 2, which is what `stop attack` lets a learner exploit. `overrides={}` runs the
+simulator's own arena."""
+
+
+def exp1_worlds(overrides: Mapping[str, Any] | None = None) -> SimWorlds:
+    """Experiment 1's worlds: `skeleton_arena` with `EXP1_OVERRIDES` (or the given ones)."""
+    return SimWorlds("skeleton_arena", dict(EXP1_OVERRIDES if overrides is None else overrides))
+
+
+# ---------------------------------------------------------------- budgets
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long each learned configuration trains, and how it is evaluated.
+
+    `total_steps` world ticks summed over `num_worlds` worlds (the thesis: 25 000 ticks of one
+    world); evaluation every `eval_every` updates on `curve_episodes` missions for the
+    learning curves, and `eval_episodes` missions for the table (the thesis: 50).
+    """
+
+    total_steps: int = 2_000_000
+    num_worlds: int = 256
+    dqn_rollout_steps: int = 8
+    ppo_rollout_steps: int = 32
+    updates_per_call: int = 8
+    eval_episodes: int = 50
+    pool_size: int = 256
+
+    def __post_init__(self) -> None:
+        for f in ("total_steps", "num_worlds", "dqn_rollout_steps", "ppo_rollout_steps",
+                  "updates_per_call", "eval_episodes", "pool_size"):
+            if int(getattr(self, f)) < 1:
+                raise ExperimentError(f"Budget.{f} must be >= 1, got {getattr(self, f)}")
+
+    def tree_config(self, kind: str) -> TreeConfig:
+        """The tree run's settings for a DQN or PPO node, total steps rounded down to whole
+        calls of `updates_per_call` updates."""
+        rollout = self.dqn_rollout_steps if kind == "dqn" else self.ppo_rollout_steps
+        per_call = self.num_worlds * rollout * self.updates_per_call
+        calls = max(self.total_steps // per_call, 1)
+        return TreeConfig(num_worlds=self.num_worlds, rollout_steps=rollout,
+                          total_steps=calls * per_call, updates_per_call=self.updates_per_call,
+                          pool_size=self.pool_size)
+
+
+BUDGETS: dict[str, Budget] = {
+    "full": Budget(),
+    "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
+    "tiny": Budget(total_steps=4096, num_worlds=16, dqn_rollout_steps=4, ppo_rollout_steps=8,
+                   updates_per_call=4, eval_episodes=4, pool_size=16),
+}
+"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'quick': 262k; 'tiny': for
+tests."""
+
+
+def budget_of(budget: str | Budget) -> Budget:
+    if isinstance(budget, Budget):
+        return budget
+    if budget not in BUDGETS:
+        raise ExperimentError(f"unknown budget {budget!r}; known: {sorted(BUDGETS)}")
+    return BUDGETS[budget]
+
+
+def dqn_algorithm(budget: Budget) -> DQNConfig:
+    """DQN for many worlds: the thesis's 64-64 MLP, a larger replay and batch, a few gradient
+    steps per rollout chunk, exploration decayed over the first 20% of the run."""
+    chunk = budget.num_worlds * budget.dqn_rollout_steps
+    return DQNConfig(
+        buffer_size=max(200_000, chunk), batch_size=256, learning_rate=5e-4, gamma=0.99,
+        learning_starts=min(10_000, max(budget.total_steps // 10, 1)), gradient_steps=4,
+        target_update_interval=max(10 * chunk, 1000), exploration_fraction=0.2,
+        exploration_final_eps=0.02, double_q=True, dueling=True, widths=(64, 64),
+        total_timesteps=budget.total_steps, num_envs=budget.num_worlds,
+        train_freq=budget.dqn_rollout_steps, updates_per_call=1,
+    )
+
+
+def ppo_algorithm(budget: Budget) -> PPOConfig:
+    """PPO for many worlds: the thesis's 64-64 MLP (tanh), 4 epochs of 4 minibatches per
+    rollout chunk, entropy bonus 0.01."""
+    return PPOConfig(
+        num_minibatches=4, update_epochs=4, learning_rate=3e-4, anneal_lr=True, gamma=0.99,
+        gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01, widths=(64, 64), activation="tanh",
+        total_timesteps=budget.total_steps, num_envs=budget.num_worlds,
+        n_steps=budget.ppo_rollout_steps,
+    )
+
+
+def learning_setup(config: Configuration, budget: str | Budget,
+                   worlds: SimWorlds | None = None) -> TreeLearningSetup:
+    """The tree, worlds and Fight node's learner of a learned configuration."""
+    if not config.learned:
+        raise ExperimentError(f"configuration {config.name!r} ({config.kind}) is not trained")
+    budget = budget_of(budget)
+    algorithm = dqn_algorithm(budget) if config.kind == "dqn" else ppo_algorithm(budget)
+    return TreeLearningSetup(
+        tree=config.tree(), env=worlds or exp1_worlds(),
+        learners={tt.FIGHT_NODE: NodeLearner(algorithm, reward=fight_reward)},
+        config=budget.tree_config(config.kind), mission_reward=fight_reward)
+
+
+# ---------------------------------------------------------------- running
+
+
+@dataclass
+class ConfigurationResult:
+    """One configuration's outcome: evaluation, training steps and time, curve, parameters."""
+
+    config: Configuration
+    evaluation: EvalResult
+    training_steps: int = 0
+    train_seconds: float = 0.0
+    curve: dict[str, list[float]] = field(default_factory=dict)
+    params: Any = None
+    trainer: TreeTrainer | None = None
+
+    def row(self) -> dict[str, Any]:
+        """The table.json row."""
+        return {"configuration": self.config.name, "kind": self.config.kind,
+                "observation": None if self.config.kind == "manual" else self.config.observation,
+                "actions": None if self.config.kind == "manual" else self.config.actions,
+                **self.evaluation.summary(), "training_steps": int(self.training_steps),
+                "train_seconds": round(float(self.train_seconds), 1),
+                "kills": int(np.sum(self.evaluation.terminated & (self.evaluation.health > 0)))}
+
+
+def evaluate_fixed(config: Configuration, worlds: SimWorlds, n_episodes: int, key: jax.Array
+                   ) -> EvalResult:
+    """Evaluate Manual (Figure 13) or Random (Figure 15 with the uniform policy)."""
+    if config.learned:
+        raise ExperimentError(f"configuration {config.name!r} needs training first")
+    tree = tt.compile_fight_tree(config.tree(), worlds.params, worlds.static)
+    return evaluate_tree(tree, None, worlds, fight_reward, n_episodes, key)
+
+
+def _curve(history: Mapping[str, np.ndarray]) -> dict[str, list[float]]:
+    """Mean mission return per update against world ticks (NaN-free points only)."""
+    ret = history.get("tree/mission/episode_return")
+    if ret is None:
+        ret = history.get(f"tree/{tt.FIGHT_NODE}/episode_return")
+    steps = history.get("env_steps")
+    if ret is None or steps is None:
+        return {}
+    ok = np.isfinite(ret)
+    return {"env_steps": steps[ok].tolist(), "mission_return": ret[ok].tolist()}
+
+
+def train_configuration(config: Configuration, budget: str | Budget, key: jax.Array,
+                        worlds: SimWorlds | None = None, out_dir: str | Path | None = None,
+                        progress: bool = True) -> ConfigurationResult:
+    """Train one learned configuration and evaluate it greedily (budget's eval_episodes)."""
+    budget = budget_of(budget)
+    worlds = worlds or exp1_worlds()
+    setup = learning_setup(config, budget, worlds)
+    k_train, k_eval = jax.random.split(key)
+    log_dir = None if out_dir is None else Path(out_dir) / "logs" / config.slug
+    start = time.perf_counter()
+    result = train_tree(setup, k_train, log_dir=log_dir, progress=progress)
+    jax.block_until_ready(result.params)
+    seconds = time.perf_counter() - start
+    evaluation = evaluate_learned(result.trainer, result.params, fight_reward,
+                                  budget.eval_episodes, k_eval)
+    if out_dir is not None:
+        ckpt = Path(out_dir) / "checkpoints"
+        ckpt.mkdir(parents=True, exist_ok=True)
+        save_policy(ckpt / f"{config.slug}.jbt", config, result.trainer,
+                    result.params[tt.FIGHT_NODE], worlds)
+    return ConfigurationResult(config, evaluation, int(result.state.env_steps), seconds,
+                               _curve(result.history), result.params, result.trainer)
+
+
+def save_policy(path: str | Path, config: Configuration, trainer: TreeTrainer, params: Any,
+                worlds: SimWorlds) -> Path:
+    """Save the Fight node's parameters with its spaces, network, configuration name and the
+    arena's overrides (what `load_policy` needs to rebuild the tree)."""
+    meta = {**node_meta(trainer, tt.FIGHT_NODE), "node": tt.FIGHT_NODE,
+            "configuration": config.name, "overrides": dict(worlds.overrides)}
+    return save_params(path, params, meta)
+
+
+def load_policy(path: str | Path, budget: str | Budget = "tiny",
+                worlds: SimWorlds | None = None) -> tuple[Configuration, TreeTrainer, Any]:
+    """(configuration, trainer, the node's parameters) of a policy saved by `save_policy`;
+    the trainer's tree and worlds are rebuilt from the saved configuration and overrides."""
+    meta = read_checkpoint_info(path)["meta"]
+    if "configuration" not in meta:
+        raise ExperimentError(f"{path}: not a policy saved by an experiment (no configuration)")
+    config = configuration(meta["configuration"])
+    worlds = worlds or exp1_worlds(meta.get("overrides"))
+    trainer = make_tree_trainer(learning_setup(config, budget, worlds))
+    return config, trainer, load_node_params(path, trainer, tt.FIGHT_NODE)
+
+
+def run_configurations(configs: Sequence[Configuration], budget: str | Budget, key: jax.Array,
+                       worlds: SimWorlds | None = None, out_dir: str | Path | None = None,
+                       progress: bool = True,
+                       on_result: Callable[[ConfigurationResult], None] | None = None
+                       ) -> list[ConfigurationResult]:
+    """Train (where learned) and evaluate each configuration, one key each."""
+    budget = budget_of(budget)
+    worlds = worlds or exp1_worlds()
+    results = []
+    for config, k in zip(configs, jax.random.split(key, len(configs)), strict=True):
+        if config.learned:
+            r = train_configuration(config, budget, k, worlds, out_dir, progress)
+        else:
+            r = ConfigurationResult(config, evaluate_fixed(config, worlds, budget.eval_episodes,
+                                                           k))
+        results.append(r)
+        if on_result is not None:
+            on_result(r)
+    return results
+
+
+def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = "full",
+                   configs: Sequence[str] | None = None, seed: int = 0,
+                   overrides: Mapping[str, Any] | None = None, progress: bool = True,
+                   command: str | None = None) -> list[dict[str, Any]]:
+    """Run an experiment (all its configurations, or the named ones) and write its results
+    folder (see the module docstring). Returns the table rows."""
+    from train import experiment_report as report
+
+    chosen = (experiment_configurations(experiment) if configs is None
+              else tuple(configuration(n, experiment) for n in configs))
+    budget = budget_of(budget)
+    worlds = exp1_worlds(overrides)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"experiment": experiment, "scenario": "skeleton_arena",
+            "overrides": dict(EXP1_OVERRIDES if overrides is None else overrides),
+            "budget": budget.__dict__, "seed": seed, "command": command}
+
+    def log(r: ConfigurationResult) -> None:
+        if progress:
+            s = r.evaluation.summary()
+            print(f"{r.config.name:>22}: reward {s['reward']['mean']:9.1f}  health "
+                  f"{s['health']['mean']:5.1f}  steps {s['steps']['mean']:6.1f}  "
+                  f"({r.training_steps} training ticks, {r.train_seconds:.0f} s)", flush=True)
+
+    results = run_configurations(chosen, budget, jax.random.key(seed), worlds, out, progress,
+                                 log)
+    report.write_results(out, results, meta)
+    return [r.row() for r in results]
+
+
+def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
+    """A budget with some fields changed (e.g. total_steps from the command line)."""
+    return replace(budget_of(budget), **changes)
+
+
+__all__ = [
+    "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "EXP1", "EXP1_OVERRIDES",
+    "EXPERIMENTS", "ExperimentError", "budget_of", "configuration", "dqn_algorithm",
+    "evaluate_fixed", "exp1_worlds", "experiment_configurations", "learning_setup",
+    "load_policy", "ppo_algorithm", "save_policy", "replace_budget", "run_configurations",
+    "run_experiment", "train_configuration",
+]
