@@ -173,11 +173,15 @@ def map_image(
     return img
 
 
-def elevation_image(world: World, scale: int = 8) -> np.ndarray:
+def elevation_image(world: World, scale: int = 8, start: int = 0) -> np.ndarray:
     """Side view (Y*scale, X*scale, 3) looking along +z: the nearest non-air block of each (x, y)
-    row, darker the farther it lies; up is up. Shows walls, doors and roofs that a map hides."""
+    row, darker the farther it lies; up is up. Shows walls, doors and roofs that a map hides.
+    `start` cuts the world away in front of that z slice (a section through a building)."""
     _check_unbatched(world)
-    grid = np.asarray(jax.device_get(world.grid))
+    if not 0 <= start < world.grid.shape[2]:
+        depth = world.grid.shape[2]
+        raise ValueError(f"elevation_image: start must be in [0, {depth}), got {start}")
+    grid = np.asarray(jax.device_get(world.grid))[:, :, start:]
     solid = grid != constants.Block.AIR
     Z = grid.shape[2]
     first = np.argmax(solid, axis=2)  # (X, Y) nearest z

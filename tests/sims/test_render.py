@@ -70,6 +70,23 @@ def test_placed_block_changes_exactly_its_cell(world):
     assert (after[cz * scale + 1, cx * scale + 1] == render.BLOCK_COLOURS[Block.PLANKS]).all()
 
 
+def test_elevation_shows_the_nearest_block_from_a_section(world):
+    scale = 2
+    w = _flat_world(world)
+    grid = np.asarray(w.grid).copy()
+    grid[5, 3, 2] = Block.LOG  # in front of the section: cut away
+    grid[5, 3, 10] = Block.PLANKS
+    img = render.elevation_image(w.replace(grid=jnp.asarray(grid)), scale=scale, start=4)
+    Y = grid.shape[1]
+    row, col = (Y - 1 - 3) * scale, 5 * scale
+    shade = 1.0 - 0.5 * (10 - 4) / (grid.shape[2] - 4 - 1)
+    expected = (render.BLOCK_COLOURS[Block.PLANKS] * shade).astype(np.uint8)
+    np.testing.assert_array_equal(img[row, col], expected)
+    assert (img[0, 0] == render.SKY_COLOUR).all()
+    with pytest.raises(ValueError, match="start"):
+        render.elevation_image(w, start=grid.shape[2])
+
+
 def _reference_labels(grid: np.ndarray, eye: np.ndarray, h: int, w: int, fov: float,
                       max_distance: float) -> np.ndarray:
     """Brute force for yaw 0, pitch 0: sample each pixel's ray every 0.005 blocks and report the
