@@ -211,7 +211,7 @@ class TensorBoardSink:
 
     def write(self, rows: list[dict[str, float]]) -> None:
         for row in rows:
-            step = int(row[self.step_column])
+            step = int(row.get(self.step_column, row["update"]))
             for name, value in row.items():
                 if name != self.step_column and not math.isnan(value):
                     self.writer.add_scalar(name, value, global_step=step)

@@ -65,6 +65,31 @@ def test_resume_continues_bit_identically(tmp_path, cartpole_trainer, uninterrup
         np.testing.assert_array_equal(column, full_history[name][4:], err_msg=name)
 
 
+def test_dqn_resume_restores_the_replay_buffer_exactly(tmp_path):
+    from train.dqn import DQNConfig
+    from train.dqn import make_train as make_dqn
+
+    env, params = make_gymnax("CartPole-v1")
+    config = DQNConfig.cartpole(
+        total_timesteps=2 * 40 * 6,
+        num_envs=2,
+        buffer_size=300,
+        learning_starts=64,
+        batch_size=16,
+        widths=(8,),
+        target_update_interval=50,
+        updates_per_call=40,
+    )  # 6 chunks of 40 updates; the buffer wraps around before the checkpoint
+    trainer = make_dqn(config, env, params)
+    key = jax.random.key(3)
+    run_training(trainer, key, 120, checkpoint_dir=tmp_path, progress=False)
+    resumed, _ = run_training(
+        trainer, key, 240, checkpoint_dir=tmp_path, progress=False, resume=True
+    )
+    whole, _ = run_training(trainer, key, 240, progress=False)
+    assert leaves_equal(resumed, whole)
+
+
 def test_chunked_loop_matches_the_whole_run_in_one_jit(cartpole_trainer, uninterrupted):
     whole_state, whole_metrics = jax.jit(cartpole_trainer.train)(jax.random.key(0))
     assert leaves_equal(uninterrupted[0].params, whole_state.params)
