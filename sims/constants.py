@@ -45,8 +45,9 @@ ATTACK_DAMAGE = 2.0  # thesis Table 2: unarmed hits reward 5..20 = 10 x damage, 
 KNOCKBACK = 0.4  # MC knock-back strength, blocks/tick horizontal (and vertical lift when on ground)
 INVULNERABLE_TICKS = 10  # MC: after damage, further damage only applies where it exceeds the last
 # Cell boundaries the eye ray crosses: a ray of length L crosses at most L * sqrt(3) + 3 of them,
-# so 12 cover the reach (4.5 blocks at most) in any direction.
-RAY_STEPS = 12
+# so 10 cover the thesis's reach of 3.5 blocks in any direction (beyond it `enemy targeted?` is
+# only reported where the ray's examined stretch reaches the enemy).
+RAY_STEPS = 10
 OBSERVE_RANGE = 32.0  # choice: `enemy close?` holds when alive within this distance (whole arena)
 
 # --- mobs ---

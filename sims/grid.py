@@ -55,3 +55,38 @@ def write_cell(grid: jax.Array, index: jax.Array, value: jax.Array, do: jax.Arra
     return (
         grid.reshape(-1).at[target].set(value.astype(grid.dtype), mode="drop").reshape(grid.shape)
     )
+
+
+def _shift(window: jax.Array, shift: jax.Array, axis: int, fill: jax.Array, max_shift: int):
+    """window[i + shift] along `axis` for every i, `fill` where i + shift leaves the window."""
+    n = window.shape[axis]
+    out = jnp.broadcast_to(fill, window.shape)
+    for k in range(-max_shift, max_shift + 1):
+        moved = jnp.roll(window, -k, axis=axis)
+        i = jnp.arange(n) + k
+        ok = ((i >= 0) & (i < n)).reshape([-1 if a == axis else 1 for a in range(window.ndim)])
+        out = jnp.where(shift == k, jnp.where(ok, moved, fill), out)
+    return out
+
+
+def window_at(grid: jax.Array, corner: jax.Array, size: tuple[int, int, int]) -> jax.Array:
+    """Block ids (int32) of the box of cells [corner, corner + size), read with one slice; cells
+    outside the grid read as `block_at` does (WALL at the sides and below, AIR above)."""
+    X, Y, Z = grid.shape
+    start = jnp.stack([jnp.clip(corner[a], 0, grid.shape[a] - size[a]) for a in range(3)])
+    window = jax.lax.dynamic_slice(grid, (start[0], start[1], start[2]), size).astype(jnp.int32)
+    shift = corner - start
+    wall, air = jnp.int32(const.Block.WALL), jnp.int32(const.Block.AIR)
+    window = _shift(window, shift[0], 0, wall, 1)
+    window = _shift(window, shift[2], 2, wall, 1)
+    # below the floor: WALL; above the top: AIR
+    rows = corner[1] + jnp.arange(size[1])
+    fill = jnp.where(rows < 0, wall, air)[None, :, None]
+    inside = ((rows >= 0) & (rows < Y))[None, :, None]
+    moved = window
+    out = jnp.broadcast_to(fill, window.shape)
+    max_shift = size[1]
+    for k in range(-max_shift, max_shift + 1):
+        rolled = jnp.roll(moved, -k, axis=1)
+        out = jnp.where(shift[1] == k, jnp.where(inside, rolled, fill), out)
+    return out

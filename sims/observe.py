@@ -6,9 +6,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from sims import constants as const
 from sims import mobs as mobs_lib
 from sims.agent import eye
-from sims.grid import block_at, cell_of, solid_at
+from sims.grid import cell_of, window_at
 from sims.physics import heading, wrap_degrees, yaw_pitch_towards
 from sims.state import Params, World
 from sims.step import target_point
@@ -21,26 +22,28 @@ _COMPASS = jnp.asarray(
 _PROBE = 0.6  # blocks from the feet centre to the probed point: half the width plus 0.3
 
 
-def blocked(world: World) -> jax.Array:
-    """(8,) a solid block at foot height just past the agent's box toward each compass direction."""
+def surroundings(world: World) -> jax.Array:
+    """(3, 4, 3) block ids around the agent's cell: x, z from -1 to +1, y from feet-1 to head+1."""
+    base = cell_of(world.agent.pos + jnp.asarray([0.0, 1e-3, 0.0]))
+    return window_at(world.grid, base - 1, (3, 4, 3))
+
+
+def blocked(world: World, around: jax.Array) -> jax.Array:
+    """(8,) a solid block at foot height just past the agent's box toward each compass direction,
+    read from the surroundings window (`around`, row 1 is the feet's layer)."""
     fwd, right = heading(world.agent.yaw)
     dirs = _COMPASS[:, :1] * fwd[None] + _COMPASS[:, 1:] * right[None]
     dirs = dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
     p = world.agent.pos
-    points = jnp.stack(
-        [p[0] + _PROBE * dirs[:, 0], jnp.full(8, p[1] + 0.5), p[2] + _PROBE * dirs[:, 1]], -1
+    probe = jnp.stack([p[0] + _PROBE * dirs[:, 0], p[2] + _PROBE * dirs[:, 1]], -1)
+    rel = jnp.floor(probe).astype(jnp.int32) - jnp.floor(p[jnp.asarray([0, 2])]).astype(jnp.int32)
+    slot = jnp.arange(3) - 1
+    onehot = (rel[:, 0, None, None] == slot[None, :, None]) & (
+        rel[:, 1, None, None] == slot[None, None, :]
     )
-    return solid_at(world.grid, cell_of(points))
-
-
-def surroundings(world: World) -> jax.Array:
-    """(3, 4, 3) block ids around the agent's cell: x, z from -1 to +1, y from feet-1 to head+1."""
-    base = cell_of(world.agent.pos + jnp.asarray([0.0, 1e-3, 0.0]))
-    ox, oy, oz = jnp.meshgrid(
-        jnp.arange(-1, 2), jnp.arange(-1, 3), jnp.arange(-1, 2), indexing="ij"
-    )
-    cells = base + jnp.stack([ox, oy, oz], -1)
-    return block_at(world.grid, cells).astype(jnp.int32)
+    feet = around[:, 1, :]
+    solid = (feet != const.Block.AIR) & (feet != const.Block.DOOR)
+    return jnp.any(onehot & solid[None], axis=(1, 2))
 
 
 def _towards(world: World, point: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -63,6 +66,7 @@ def observe(world: World, params: Params) -> dict[str, jax.Array]:
     t_dist, t_yaw, t_pitch = _towards(world, target_point(world, params))
     e_dist = jnp.where(alive, e_dist, NO_ENEMY_DISTANCE)
     f32, i32 = jnp.float32, jnp.int32
+    around = surroundings(world)
     return {
         "enemy_alive": alive,
         "enemy_close": alive & (e_dist <= params.observe_range),
@@ -76,9 +80,9 @@ def observe(world: World, params: Params) -> dict[str, jax.Array]:
         "forward_state": agent.forward.astype(i32),
         "strafe_state": agent.strafe.astype(i32),
         "attack_state": agent.attacking.astype(i32),
-        "blocked": blocked(world),
+        "blocked": blocked(world, around),
         "on_ground": agent.on_ground,
-        "surroundings": surroundings(world),
+        "surroundings": around,
         "inventory": agent.inventory.astype(i32),
         "selected": agent.selected.astype(i32),
         "aimed_block": world.aim.block.astype(i32),

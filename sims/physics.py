@@ -7,10 +7,46 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
-from sims.grid import solid_at
 
 _EPS = 1e-4  # cells a box edge merely touches are not overlapped
 _GAP = 1e-3  # a blocked box stops this far short of the block face
+MAX_STEP = 0.45  # blocks a body may move horizontally per tick, so the 3x3 column window covers it
+
+
+def solid_columns(grid: jax.Array, pos: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The 3x3 block columns around `pos` as solid-block bit masks over y (uint32 (3, 3)) and the
+    window's corner cell (x, z). One slice of the grid serves every collision test of a tick."""
+    X, Y, Z = grid.shape
+    bx = jnp.floor(pos[0]).astype(jnp.int32)
+    bz = jnp.floor(pos[2]).astype(jnp.int32)
+    ox, oz = jnp.clip(bx - 1, 0, X - 3), jnp.clip(bz - 1, 0, Z - 3)
+    window = jax.lax.dynamic_slice(grid, (ox, jnp.int32(0), oz), (3, Y, 3))
+    solid = (window != const.Block.AIR) & (window != const.Block.DOOR)
+    bits = jnp.left_shift(jnp.uint32(1), jnp.arange(Y, dtype=jnp.uint32))
+    cols = jnp.sum(jnp.where(solid, bits[None, :, None], jnp.uint32(0)), axis=1, dtype=jnp.uint32)
+    return cols, jnp.stack([ox, oz])
+
+
+def _y_bits(lo: jax.Array, hi: jax.Array) -> jax.Array:
+    """uint32 mask of the y cells lo..hi (clipped to 0..31)."""
+    lo = jnp.clip(lo, 0, 32).astype(jnp.uint32)
+    hi = jnp.clip(hi + 1, 0, 31).astype(jnp.uint32)
+    one = jnp.uint32(1)
+    upto = jnp.where(hi >= 31, jnp.uint32(0x7FFFFFFF), jnp.left_shift(one, hi) - one)
+    below = jnp.left_shift(one, jnp.minimum(lo, 31)) - one
+    return jnp.where(lo >= hi, jnp.uint32(0), upto & ~below)
+
+
+def _any_solid(cols, origin, xs, xmask, zs, zmask, ylo, yhi):
+    """Whether any cell (x in xs where xmask) x (z in zs where zmask) x (y in ylo..yhi) is solid.
+    Cells outside the grid's sides or below its floor count as solid, above its top as air."""
+    rx, rz = xs - origin[0], zs - origin[1]
+    slot = jnp.arange(3)
+    xsel = jnp.any(xmask[:, None] & (rx[:, None] == slot[None, :]), axis=0)
+    zsel = jnp.any(zmask[:, None] & (rz[:, None] == slot[None, :]), axis=0)
+    outside = jnp.any(xmask & ((rx < 0) | (rx > 2))) | jnp.any(zmask & ((rz < 0) | (rz > 2)))
+    hit = jnp.any((xsel[:, None] & zsel[None, :]) & ((cols & _y_bits(ylo, yhi)) != 0))
+    return hit | outside | (ylo < 0)
 
 
 def _span(lo: jax.Array, hi: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:
@@ -21,44 +57,48 @@ def _span(lo: jax.Array, hi: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:
     return cells, cells <= last
 
 
-def _sweep_axis(grid, pos, delta, axis, half_width, height):
+def _sweep_axis(cols, origin, pos, delta, axis, half_width, height):
     """Move `pos` by `delta` along one axis, stopping at the first solid block: (pos, hit)."""
-    lo = pos - jnp.asarray([half_width, 0.0, half_width])
-    hi = pos + jnp.asarray([half_width, height, half_width])
     new = pos[axis] + delta
-    moving_up = delta > 0
+    up = delta > 0
     if axis == 1:
-        lead = jnp.where(moving_up, jnp.ceil(new + height) - 1, jnp.floor(new))
+        lead = jnp.where(up, jnp.ceil(new + height) - 1, jnp.floor(new)).astype(jnp.int32)
+        xs, xm = _span(pos[0] - half_width, pos[0] + half_width, 2)
+        zs, zm = _span(pos[2] - half_width, pos[2] + half_width, 2)
+        hit = (delta != 0) & _any_solid(cols, origin, xs, xm, zs, zm, lead, lead)
+        stop = jnp.where(up, lead - height - _GAP, lead + 1.0)
     else:
-        lead = jnp.where(moving_up, jnp.ceil(new + half_width) - 1, jnp.floor(new - half_width))
-    lead = lead.astype(jnp.int32)
-    others = [a for a in range(3) if a != axis]
-    sizes = {0: 2, 1: 3, 2: 2}
-    ca, ma = _span(lo[others[0]], hi[others[0]], sizes[others[0]])
-    cb, mb = _span(lo[others[1]], hi[others[1]], sizes[others[1]])
-    ga, gb = jnp.meshgrid(ca, cb, indexing="ij")
-    mask = (ma[:, None] & mb[None, :]).reshape(-1)
-    cols = {axis: jnp.broadcast_to(lead, ga.shape), others[0]: ga, others[1]: gb}
-    cells = jnp.stack([cols[0], cols[1], cols[2]], axis=-1).reshape(-1, 3)
-    hit = (delta != 0) & jnp.any(solid_at(grid, cells) & mask)
-    if axis == 1:
-        stop = jnp.where(moving_up, lead - height - _GAP, lead + 1.0)
-    else:
-        stop = jnp.where(moving_up, lead - half_width - _GAP, lead + 1.0 + half_width + _GAP)
+        lead = jnp.where(up, jnp.ceil(new + half_width) - 1, jnp.floor(new - half_width))
+        lead = lead.astype(jnp.int32)
+        other = 2 - axis
+        os_, om = _span(pos[other] - half_width, pos[other] + half_width, 2)
+        ylo = jnp.floor(pos[1] + _EPS).astype(jnp.int32)
+        yhi = jnp.floor(pos[1] + height - _EPS).astype(jnp.int32)
+        one = jnp.ones((1,), bool)
+        if axis == 0:
+            hit = _any_solid(cols, origin, lead[None], one, os_, om, ylo, yhi)
+        else:
+            hit = _any_solid(cols, origin, os_, om, lead[None], one, ylo, yhi)
+        hit = (delta != 0) & hit
+        stop = jnp.where(up, lead - half_width - _GAP, lead + 1.0 + half_width + _GAP)
     return pos.at[axis].set(jnp.where(hit, stop, new)), hit
 
 
 def move_box(
-    grid: jax.Array, pos: jax.Array, delta: jax.Array, half_width: float, height: float
+    grid: jax.Array, pos: jax.Array, delta: jax.Array, half_width: float, height: jax.Array
 ) -> tuple[jax.Array, jax.Array]:
     """Move a box (feet centre `pos`) by `delta`, y first then x then z, as Minecraft does.
 
-    Returns the new position and per-axis collision flags (3,) bool; `hit[1] & delta[1] < 0` means
-    the box landed on a block.
+    Horizontal steps are clipped to MAX_STEP. Returns the new position and per-axis collision
+    flags (3,) bool; `hit[1] & (delta[1] < 0)` means the box landed on a block.
     """
-    pos, hy = _sweep_axis(grid, pos, delta[1], 1, half_width, height)
-    pos, hx = _sweep_axis(grid, pos, delta[0], 0, half_width, height)
-    pos, hz = _sweep_axis(grid, pos, delta[2], 2, half_width, height)
+    cols, origin = solid_columns(grid, pos)
+    delta = jnp.stack(
+        [jnp.clip(delta[0], -MAX_STEP, MAX_STEP), delta[1], jnp.clip(delta[2], -MAX_STEP, MAX_STEP)]
+    )
+    pos, hy = _sweep_axis(cols, origin, pos, delta[1], 1, half_width, height)
+    pos, hx = _sweep_axis(cols, origin, pos, delta[0], 0, half_width, height)
+    pos, hz = _sweep_axis(cols, origin, pos, delta[2], 2, half_width, height)
     return pos, jnp.stack([hx, hy, hz])
 
 

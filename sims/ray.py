@@ -7,7 +7,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from sims import constants as const
-from sims.grid import block_at, flat_index, in_bounds
+from sims.grid import flat_index, in_bounds
 
 _BIG = 1e9
 
@@ -28,44 +28,69 @@ def cast(
     grid: jax.Array, origin: jax.Array, direction: jax.Array, max_distance: jax.Array, steps: int
 ) -> RayHit:
     """Walk `steps` cell boundaries from `origin` along unit `direction`; report the first non-air
-    block entered at distance <= max_distance. The origin's own cell is not tested."""
-    cell = jnp.floor(origin).astype(jnp.int32)
-    step = jnp.where(direction >= 0, 1, -1).astype(jnp.int32)
-    tiny = jnp.abs(direction) < 1e-9
-    inv = 1.0 / jnp.where(tiny, 1.0, jnp.abs(direction))
-    t_delta = jnp.where(tiny, _BIG, inv)
-    next_edge = jnp.where(step > 0, cell + 1.0, cell.astype(jnp.float32))
-    t_max = jnp.where(tiny, _BIG, jnp.abs(next_edge - origin) * inv)
+    block entered at distance <= max_distance. The origin's own cell is not tested.
 
-    hit = jnp.asarray(False)
-    hit_cell = cell
-    hit_face = jnp.asarray(0, jnp.int32)
-    hit_block = jnp.asarray(0, jnp.int32)
-    hit_t = jnp.asarray(jnp.inf, jnp.float32)
-    t = jnp.asarray(0.0, jnp.float32)
-    axes = jnp.arange(3)
-    for _ in range(steps):
-        axis = jnp.argmin(t_max)
-        onehot = axes == axis
+    A `fori_loop`: unrolled, XLA:CPU duplicates the chained gathers across fusions.
+    """
+    X, Y, Z = grid.shape
+    flat = grid.reshape(-1)
+    strides = (Y * Z, Z, 1)
+    cell = [jnp.floor(origin[a]).astype(jnp.int32) for a in range(3)]
+    sign = [jnp.where(direction[a] >= 0, 1, -1).astype(jnp.int32) for a in range(3)]
+    t_max, t_delta = [], []
+    for a in range(3):
+        tiny = jnp.abs(direction[a]) < 1e-9
+        inv = 1.0 / jnp.where(tiny, 1.0, jnp.abs(direction[a]))
+        edge = jnp.where(sign[a] > 0, cell[a] + 1.0, cell[a].astype(jnp.float32))
+        t_delta.append(jnp.where(tiny, _BIG, inv))
+        t_max.append(jnp.where(tiny, _BIG, jnp.abs(edge - origin[a]) * inv))
+
+    sign = jnp.stack(sign)
+    t_delta = jnp.stack(t_delta)
+    limits = jnp.asarray([X, Y, Z], jnp.int32)
+    stride = jnp.asarray(strides, jnp.int32)
+
+    def body(_, carry):
+        cell, t_max, hit, hit_cell, hit_face, hit_block, hit_t = carry
+        take_x = (t_max[0] <= t_max[1]) & (t_max[0] <= t_max[2])
+        take_y = ~take_x & (t_max[1] <= t_max[2])
+        takes = jnp.stack([take_x, take_y, ~take_x & ~take_y])
         t = jnp.min(t_max)
-        cell = cell + jnp.where(onehot, step, 0)
-        t_max = t_max + jnp.where(onehot, t_delta, 0.0)
-        block = block_at(grid, cell)
+        cell = cell + jnp.where(takes, sign, 0)
+        t_max = t_max + jnp.where(takes, t_delta, 0.0)
+        inside = jnp.all((cell >= 0) & (cell < limits))
+        value = flat[jnp.sum(jnp.clip(cell, 0, limits - 1) * stride)].astype(jnp.int32)
+        block = jnp.where(inside, value, jnp.where(cell[1] >= Y, 0, const.Block.WALL))
         new = (~hit) & (block != const.Block.AIR) & (t <= max_distance)
-        face = 1 + 2 * axis + (step[axis] < 0)
-        hit_cell = jnp.where(new, cell, hit_cell)
-        hit_face = jnp.where(new, face, hit_face)
-        hit_block = jnp.where(new, block, hit_block)
-        hit_t = jnp.where(new, t, hit_t)
-        hit = hit | new
-    covered = jnp.minimum(jnp.min(t_max), _BIG)
+        face = jnp.where(take_x, 1, jnp.where(take_y, 3, 5)) + jnp.any(takes & (sign < 0))
+        return (
+            cell,
+            t_max,
+            hit | new,
+            jnp.where(new, cell, hit_cell),
+            jnp.where(new, face, hit_face),
+            jnp.where(new, block, hit_block),
+            jnp.where(new, t, hit_t),
+        )
+
+    init = (
+        jnp.stack(cell),
+        jnp.stack(t_max),
+        jnp.asarray(False),
+        jnp.stack(cell),
+        jnp.asarray(0, jnp.int32),
+        jnp.asarray(0, jnp.int32),
+        jnp.asarray(jnp.inf, jnp.float32),
+    )
+    _, t_max, hit, hit_cell, hit_face, hit_block, hit_t = jax.lax.fori_loop(0, steps, body, init)
+    covered = jnp.min(t_max)
     return RayHit(
         hit=hit,
         cell=hit_cell,
         face=hit_face.astype(jnp.int32),
         block=hit_block,
         distance=hit_t,
-        covered=jnp.where(hit, hit_t, covered),
+        covered=jnp.where(hit, hit_t, jnp.minimum(covered, _BIG)),
     )
 
 

@@ -143,39 +143,30 @@ def _advance(world: World, command: Command, params: Params) -> World:
 
     mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
     mobs, attacks = mobs_lib.act(grid, mobs, agent.pos, world.tick, params)
-    noise = jax.random.normal(jax.random.fold_in(world.key, world.tick), (4,))
+    u = jax.random.uniform(jax.random.fold_in(world.key, world.tick), (4,))
+    noise = (u[:3] - 0.5) * 3.4641  # unit-variance spread (MC uses a gaussian)
     arrows = world.arrows
     for m in range(mobs.alive.shape[0]):
         arrows = arrows_lib.spawn(
-            arrows,
-            attacks.shoot[m],
-            attacks.arrow_start[m],
-            attacks.arrow_aim[m],
-            noise[:3],
-            params,
+            arrows, attacks.shoot[m], attacks.arrow_start[m], attacks.arrow_aim[m], noise, params
         )
     lo, hi = agent_box(agent)
     arrows, arrow_hits, arrow_dirs = arrows_lib.fly(grid, arrows, lo, hi, params)
 
-    taken = jnp.asarray(0.0)
-    for m in range(mobs.alive.shape[0]):
-        away = agent.pos - mobs.pos[m]
-        agent, dealt_m = _hurt_agent(
-            agent, attacks.melee[m] + attacks.explosion[m], jnp.stack([away[0], away[2]]), params
-        )
-        taken = taken + dealt_m
-    u = jax.random.uniform(jax.random.fold_in(world.key, world.tick), (), minval=0.0, maxval=0.999)
+    # Hits landing in one tick: under MC's invulnerability rule only the largest one counts.
     arrow_damage = jnp.floor(
-        params.arrow_damage_min + u * (params.arrow_damage_max - params.arrow_damage_min + 1.0)
+        params.arrow_damage_min
+        + jnp.minimum(u[3], 0.999) * (params.arrow_damage_max - params.arrow_damage_min + 1.0)
     )
-    for a in range(arrows.alive.shape[0]):
-        agent, dealt_a = _hurt_agent(
-            agent,
-            jnp.where(arrow_hits[a], arrow_damage, 0.0),
-            jnp.stack([arrow_dirs[a, 0], arrow_dirs[a, 2]]),
-            params,
-        )
-        taken = taken + dealt_a
+    away = agent.pos[None, :] - mobs.pos
+    amounts = jnp.concatenate(
+        [attacks.melee + attacks.explosion, jnp.where(arrow_hits, arrow_damage, 0.0)]
+    )
+    sources = jnp.concatenate(
+        [jnp.stack([away[:, 0], away[:, 2]], -1), arrow_dirs[:, jnp.asarray([0, 2])]]
+    )
+    worst = jnp.argmax(amounts)
+    agent, taken = _hurt_agent(agent, amounts[worst], sources[worst], params)
     agent = agent.replace(hurt_time=jnp.maximum(agent.hurt_time - 1, 0))
 
     enemy_killed = enemy_was_alive & (mobs.health[0] <= 0)
