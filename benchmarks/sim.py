@@ -1,0 +1,327 @@
+"""World-steps per second of every sims scenario beside Craftax-Classic, at several batch sizes.
+
+Protocol: each measurement runs T steps of a batch of worlds as one jitted `lax.scan` of
+`vmap(step)`; the commands (sims) or actions (Craftax) are drawn inside the scan from per-step
+keys, the same way for every scenario. `skeleton_arena_tree` ticks the Figure 13 tree
+(`jaxbt.examples.figure13`, compiled with `jaxbt.compile`) on each world's observation and steps
+the world with its command (observe + tick + step). Craftax-Classic (symbolic observations) is
+stepped through its inner `step_env`, without the per-step auto-reset that regenerates a world
+for every env on every step (its faster mode), with uniform random actions.
+
+Worlds: 256 generated worlds (sims: `sims.make_pool`; Craftax: its generator, `lax.map`ped),
+tiled to the batch size with fresh keys, so generation is not timed and stays cheap at 16384.
+Rates are medians over repeats after one warm-up call (compilation excluded).
+
+    python benchmarks/sim.py [--quick] [--batches 256 4096] [--steps 50]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import _report  # noqa: E402
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import sims  # noqa: E402
+from sims import commands  # noqa: E402
+
+SCENARIOS = ("skeleton_arena", "obstacle_arena", "mob_rotation", "house_building")
+BATCHES = (256, 1024, 4096, 16384)
+REPORT_BATCH = 4096
+GENERATED = 256  # worlds generated per scenario; larger batches tile them
+TARGETS = {"skeleton_arena_tree": 1_000_000, "obstacle_arena": 1_000_000,
+           "mob_rotation": 1_000_000, "skeleton_arena": 1_000_000, "house_building": 500_000}
+
+
+def random_command(key: jax.Array) -> commands.Command:
+    """One random command touching every field, the same distribution for every scenario."""
+    k = jax.random.split(key, 10)
+    cmd = commands.noop()
+    cmd["forward"] = jax.random.randint(k[0], (), -1, 2)
+    cmd["strafe"] = jax.random.randint(k[1], (), -1, 2)
+    cmd["attack"] = jax.random.randint(k[2], (), 0, 2)
+    cmd["jump"] = jax.random.bernoulli(k[3], 0.1)
+    cmd["turn"] = jax.random.uniform(k[4], (), minval=-30.0, maxval=30.0)
+    cmd["pitch"] = jax.random.uniform(k[5], (), minval=-10.0, maxval=10.0)
+    cmd["look_at_enemy"] = jax.random.bernoulli(k[6], 0.2)
+    cmd["select"] = jnp.where(jax.random.bernoulli(k[7], 0.05),
+                              jax.random.randint(k[7], (), 0, sims.constants.N_ITEMS), -1)
+    cmd["craft"] = jnp.where(jax.random.bernoulli(k[8], 0.05),
+                             jax.random.randint(k[8], (), 0, sims.constants.N_RECIPES), -1)
+    cmd["place"] = jax.random.bernoulli(k[9], 0.1)
+    return cmd
+
+
+def tile(tree: Any, n: int) -> Any:
+    """A batch of n worlds repeating the generated ones (leading axis) in order."""
+    m = jax.tree.leaves(tree)[0].shape[0]
+    idx = jnp.arange(n) % m
+    return jax.tree.map(lambda a: a[idx], tree)
+
+
+def state_bytes(tree: Any) -> int:
+    """Bytes of one element of a batched state pytree (typed keys count their key data)."""
+    total = 0
+    for leaf in jax.tree.leaves(tree):
+        if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key):
+            leaf = jax.random.key_data(leaf)
+        total += leaf.nbytes // leaf.shape[0]
+    return total
+
+
+# ----------------------------------------------------------------------------- sims
+def sims_worlds(scenario: str, n: int) -> tuple[Any, Any]:
+    params, static = sims.make_scenario(scenario)
+    key = jax.random.key(0)
+    pool = jax.jit(lambda k: sims.make_pool(k, params, static, GENERATED))(key)
+    worlds = tile(pool, n)
+    return worlds.replace(key=jax.random.split(jax.random.key(1), n)), params
+
+
+def sims_random_run(params: Any, n: int, steps: int) -> Callable:
+    """jit(worlds, key) -> worlds after `steps` steps under random commands."""
+
+    def run(worlds, key):
+        def body(worlds, k):
+            cmd = jax.vmap(random_command)(jax.random.split(k, n))
+            return jax.vmap(sims.step, in_axes=(0, 0, None))(worlds, cmd, params), None
+
+        return jax.lax.scan(body, worlds, jax.random.split(key, steps))[0]
+
+    return jax.jit(run)
+
+
+def sims_tree_run(params: Any, n: int, steps: int, example_world: Any) -> Callable:
+    """jit(worlds, key) -> worlds after `steps` ticks of Figure 13 driving each world."""
+    import jaxbt
+    from jaxbt.examples import figure13
+
+    example_obs = sims.observe(jax.tree.map(lambda a: a[0], example_world), params)
+    bt = jaxbt.compile(figure13(), obs=example_obs, command=commands.noop())
+    tree_params: dict = {}
+
+    def run(carry, key):
+        def body(carry, k):
+            worlds, tstate = carry
+            obs = jax.vmap(sims.observe, in_axes=(0, None))(worlds, params)
+            out = jax.vmap(bt.tick, in_axes=(None, 0, 0, 0))(tree_params, tstate, obs,
+                                                             jax.random.split(k, n))
+            worlds = jax.vmap(sims.step, in_axes=(0, 0, None))(worlds, out.command, params)
+            return (worlds, out.state), None
+
+        return jax.lax.scan(body, carry, jax.random.split(key, steps))[0]
+
+    tstate = jax.vmap(bt.init)(jax.random.split(jax.random.key(2), n))
+    return jax.jit(run), tstate
+
+
+# ----------------------------------------------------------------------------- Craftax-Classic
+def craftax_setup(n: int, steps: int) -> tuple[Callable, Any]:
+    """(jit(states, key) -> states, states): Craftax-Classic symbolic, inner step, no auto-reset."""
+    from craftax.craftax_classic.envs.craftax_symbolic_env import (
+        CraftaxClassicSymbolicEnvNoAutoReset,
+    )
+
+    env = CraftaxClassicSymbolicEnvNoAutoReset()
+    params = env.default_params
+    keys = jax.random.split(jax.random.key(0), GENERATED)
+    gen = jax.jit(lambda ks: jax.lax.map(lambda k: env.reset_env(k, params)[1], ks,
+                                         batch_size=64))
+    states = tile(gen(keys), n)
+    n_actions = env.action_space(params).n
+
+    def run(states, key):
+        def body(states, k):
+            k_act, k_step = jax.random.split(k)
+            actions = jax.random.randint(k_act, (n,), 0, n_actions)
+            step = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))
+            _, states, reward, done, _ = step(jax.random.split(k_step, n), states, actions, params)
+            return states, reward.sum()
+
+        return jax.lax.scan(body, states, jax.random.split(key, steps))[0]
+
+    return jax.jit(run), states
+
+
+# ----------------------------------------------------------------------------- profile
+def profile(scenario: str, n: int, warm_steps: int = 30) -> list[tuple[str, float]]:
+    """Milliseconds of each subsystem of `sims.step` (and `observe`), each jitted and vmapped
+    alone over n worlds, after `warm_steps` random steps (so arrows fly). Reads sims internals:
+    a part whose signature changed is reported as failed, not fatal."""
+    import importlib
+
+    from sims import arrows as arrows_lib
+    from sims import blocks
+    from sims import mobs as mobs_lib
+    from sims.agent import apply_settings, apply_turning, walk
+    from sims.grid import write_cell
+
+    step_mod = importlib.import_module("sims.step")
+    obs_mod = importlib.import_module("sims.observe")
+    worlds, params = sims_worlds(scenario, n)
+    cmd = jax.jit(jax.vmap(random_command))(jax.random.split(jax.random.key(1), n))
+    stepper = jax.jit(jax.vmap(sims.step, in_axes=(0, 0, None)))
+    for _ in range(warm_steps):
+        worlds = stepper(worlds, cmd, params)
+    V = jax.vmap
+    box = step_mod.agent_box
+    parts: dict[str, tuple[Callable, tuple]] = {
+        "step (whole)": (V(sims.step, in_axes=(0, 0, None)), (worlds, cmd, params)),
+        "observe (whole)": (V(sims.observe, in_axes=(0, None)), (worlds, params)),
+        "observe: blocked": (V(lambda w: obs_mod.blocked(w, obs_mod.surroundings(w))),
+                             (worlds,)),
+        "observe: surroundings": (V(obs_mod.surroundings), (worlds,)),
+        "eye ray + mob boxes (look)": (V(lambda w: step_mod.look(w, w.agent, params)), (worlds,)),
+        "settings + turning": (V(lambda w, c: apply_turning(
+            apply_settings(w.agent, c), c, params, mobs_lib.centre(w.mobs)[0], w.mobs.alive[0],
+            step_mod.target_point(w, params))), (worlds, cmd)),
+        "melee": (V(lambda w: step_mod._melee(w, w.agent, jnp.zeros(w.mobs.alive.shape),
+                                              params)), (worlds,)),
+        "agent motion (walk)": (V(lambda w, c: walk(w.grid, w.agent, c, params)), (worlds, cmd)),
+        "dropped items": (V(lambda w: blocks.update_drops(w.grid, w.drops, w.agent)), (worlds,)),
+        "placement test": (V(lambda w, c: blocks.placement(
+            w.grid, w.agent, w.aim, c["place"], box(w.agent), mobs_lib.boxes(w.mobs),
+            w.mobs.alive)), (worlds, cmd)),
+        "mobs": (V(lambda w: mobs_lib.act(w.grid, w.mobs, w.agent.pos, w.tick, params)),
+                 (worlds,)),
+        "arrows": (V(lambda w: arrows_lib.fly(w.grid, w.arrows, *box(w.agent), params)),
+                   (worlds,)),
+        "grid write (one cell)": (V(lambda w: write_cell(w.grid, w.aim.cell, jnp.int32(0),
+                                                         w.aim.cell >= 0)), (worlds,)),
+        "select over a whole world": (V(lambda a, b: jax.tree.map(
+            lambda x, y: jnp.where(a.mission_over, x, y), a, b)), (worlds, worlds)),
+        "grid copy (grid + 0)": (V(lambda w: w.grid + 0), (worlds,)),
+    }
+    out = []
+    for name, (fn, args) in parts.items():
+        try:
+            f = jax.jit(fn)
+            jax.block_until_ready(f(*args))
+            ms = 1e3 * _report.median_seconds(lambda f=f, a=args: jax.block_until_ready(f(*a)), 7)
+        except Exception as err:  # noqa: BLE001 - an internal signature changed
+            print(f"  {name}: failed ({type(err).__name__}: {err})", flush=True)
+            continue
+        print(f"  {name:30s} {ms:9.2f} ms  {n / ms * 1e3:>14,.0f} worlds/s", flush=True)
+        out.append((name, ms))
+    return out
+
+
+# ----------------------------------------------------------------------------- timing
+def rate(run: Callable, state: Any, n: int, steps: int, repeats: int) -> float:
+    """World-steps per second: median over `repeats` timed calls after a warm-up call."""
+    jax.block_until_ready(run(state, jax.random.key(10)))
+    calls = iter(range(11, 11 + repeats))
+    seconds = _report.median_seconds(
+        lambda: jax.block_until_ready(run(state, jax.random.key(next(calls)))), repeats)
+    return n * steps / seconds
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="batch 4096 only, few steps (< 1 min "
+                    "with a warm compilation cache)")
+    ap.add_argument("--batches", type=int, nargs="*", default=None)
+    ap.add_argument("--steps", type=int, default=None)
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--no-craftax", action="store_true", help="skip the peer")
+    ap.add_argument("--no-write", action="store_true", help="do not write BENCHMARKS.md")
+    ap.add_argument("--profile", metavar="SCENARIO", help="time the subsystems of one step of "
+                    "SCENARIO at the first batch size and exit")
+    args = ap.parse_args()
+    if args.profile:
+        n = (args.batches or [REPORT_BATCH])[0]
+        print(f"profile of {args.profile} at {n} worlds (each part jitted and vmapped alone)")
+        profile(args.profile, n)
+        return
+    batches = args.batches or ([REPORT_BATCH] if args.quick else list(BATCHES))
+    steps = args.steps or (10 if args.quick else 50)
+    repeats = args.repeats or (3 if args.quick else 5)
+    t_start = time.perf_counter()
+
+    rates: dict[str, dict[int, float]] = {}
+    bytes_per_world: dict[str, int] = {}
+    notes: list[str] = []
+
+    def record(name: str, n: int, value: float) -> None:
+        rates.setdefault(name, {})[n] = value
+        print(f"{name:>22s}  batch {n:>6d}  {value:>14,.0f} world-steps/s", flush=True)
+
+    for scenario in SCENARIOS:
+        worlds, params = sims_worlds(scenario, max(batches))
+        bytes_per_world[scenario] = state_bytes(worlds)
+        for n in batches:
+            batch = tile(worlds, n)
+            record(scenario, n, rate(sims_random_run(params, n, steps), batch, n, steps, repeats))
+            if scenario == "skeleton_arena":
+                try:
+                    run, tstate = sims_tree_run(params, n, steps, batch)
+                except ImportError as err:  # jaxbt's examples or compiler not there yet
+                    notes.append(f"skeleton_arena_tree skipped: {err}")
+                    continue
+                record("skeleton_arena_tree", n, rate(run, (batch, tstate), n, steps, repeats))
+                bytes_per_world["skeleton_arena_tree"] = bytes_per_world[scenario] + \
+                    state_bytes(tstate)
+        del worlds
+
+    if not args.no_craftax:
+        try:
+            for n in batches:
+                run, states = craftax_setup(n, steps)
+                bytes_per_world["craftax_classic"] = state_bytes(states)
+                record("craftax_classic", n, rate(run, states, n, steps, repeats))
+        except ImportError as err:
+            notes.append(f"craftax_classic skipped (pip install craftax): {err}")
+
+    names = [*SCENARIOS[:1], "skeleton_arena_tree", *SCENARIOS[1:], "craftax_classic"]
+    names = [k for k in names if k in rates]
+    peer = rates.get("craftax_classic", {})
+    lines = ["## sims: world-steps per second", "",
+             f"{steps} steps per timed call, median of {repeats}; random commands (sims) and "
+             "random actions (Craftax-Classic, symbolic, inner step without auto-reset). "
+             "`skeleton_arena_tree` = observe + Figure 13 tick + step.", "",
+             "| | " + " | ".join(f"{n} worlds" for n in batches) + " | bytes/world |",
+             "|---|" + "---|" * (len(batches) + 1)]
+    for k in names:
+        cells = [f"{rates[k][n]:,.0f}" for n in batches]
+        lines.append(f"| {k} | " + " | ".join(cells) + f" | {bytes_per_world.get(k, 0):,} |")
+    if peer:
+        lines += ["", "Ratio to Craftax-Classic in the same run:", "",
+                  "| | " + " | ".join(f"{n}" for n in batches) + " |",
+                  "|---|" + "---|" * len(batches)]
+        for k in names:
+            if k != "craftax_classic":
+                lines.append(f"| {k} | " + " | ".join(f"{rates[k][n] / peer[n]:.1f}x"
+                                                      for n in batches) + " |")
+    report_n = REPORT_BATCH if REPORT_BATCH in batches else max(batches)
+    lines += ["", f"Targets at {report_n} worlds (world-steps/s, and >= 10x Craftax-Classic):", ""]
+    for k, target in TARGETS.items():
+        if k in rates:
+            got = rates[k][report_n]
+            vs = f", {got / peer[report_n]:.1f}x peer" if report_n in peer else ""
+            lines.append(f"- {k}: {got:,.0f} vs {target:,} ({'met' if got >= target else 'MISSED'}"
+                         f"{vs})")
+    lines += [f"- note: {n}" for n in notes]
+    print("\n".join(lines))
+    if not args.no_write:
+        _report.write_section("sim", "\n".join(lines))
+    print(f"total {time.perf_counter() - t_start:.0f} s", flush=True)
+    result = {"bench": "sim", "batch": report_n,
+              "world_steps_per_s": {k: round(rates[k][report_n]) for k in names},
+              "bytes_per_world": bytes_per_world}
+    if report_n in peer:
+        result["ratio_vs_craftax"] = {k: round(rates[k][report_n] / peer[report_n], 2)
+                                      for k in names if k != "craftax_classic"}
+    _report.emit(result)
+
+
+if __name__ == "__main__":
+    main()
