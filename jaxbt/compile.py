@@ -11,6 +11,7 @@ is kept only while its node is running, which is how halting a running sub-tree 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Mapping
 from collections.abc import Sequence as SequenceT
 from typing import Any, NamedTuple
@@ -171,14 +172,18 @@ class CompiledTree:
 
     @property
     def paths(self) -> tuple[str, ...]:
+        """Every node's path, in depth-first order."""
         return tuple(info.path for info in self.nodes)
+
+    @functools.cached_property
+    def _index(self) -> dict[str, int]:
+        return {info.path: info.index for info in self.nodes}
 
     def index(self, path: str) -> int:
         """The index of the node with this path in `nodes` and in the trace."""
-        for info in self.nodes:
-            if info.path == path:
-                return info.index
-        raise KeyError(f"no node with path {path!r}")
+        if path not in self._index:
+            raise KeyError(f"no node with path {path!r}")
+        return self._index[path]
 
     def init(self, key: jax.Array | None = None) -> TreeState:
         """The initial state: nothing running, every blackboard entry unknown at its default."""
@@ -294,12 +299,10 @@ class _Tick:
         self.known = dict(s.known)
         self.age = dict(s.age)
         for e in self.layout.entries:
+            self.age[e.name] = jnp.minimum(s.age[e.name] + 1, AGE_LIMIT)
             if e.forget_after is not None:
-                age = jnp.minimum(s.age[e.name] + 1, AGE_LIMIT)
-                self.age[e.name] = age
-                self.known[e.name] = jnp.logical_and(s.known[e.name], age < e.forget_after)
-            else:
-                self.age[e.name] = jnp.minimum(s.age[e.name] + 1, AGE_LIMIT)
+                self.known[e.name] = jnp.logical_and(
+                    s.known[e.name], self.age[e.name] < e.forget_after)
 
     def view(self, path: str) -> BlackboardView:
         return BlackboardView(self.values, self.known, path)
