@@ -1,17 +1,85 @@
-"""The `jaxbt` command line. Subcommands import their heavy dependencies (JAX) only when run.
+"""The `jaxbt` command line.
 
-    jaxbt demo [--worlds 4096] [--ticks 16] [--seed 0]
+    jaxbt demo                     # train "DQN 5 obs" and print its table beside Manual and Random
+    jaxbt demo --tree-only         # no training: Figure 13 over 4096 random observations
+    jaxbt train "DQN 5 obs"        # one configuration of Experiment 1
+    jaxbt experiment exp1 --quick  # every configuration; writes a results folder
+    jaxbt eval results/exp1/checkpoints/dqn_5_obs.jbt
+    jaxbt eval --manual            # or --random, --random-multi
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import shlex
 import sys
+import time
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+DEMO_CONFIGS = ("DQN 5 obs", "Manual", "Random")
 
 
-def demo(args: argparse.Namespace) -> int:
-    """Compile the Figure 13 tree, tick it over random worlds and print its picture and trace."""
+def _budget(args: argparse.Namespace, default: str) -> Any:
+    from train import experiments as ex
+
+    name = "quick" if getattr(args, "quick", False) else (args.budget or default)
+    changes = {}
+    if args.steps is not None:
+        changes["total_steps"] = args.steps
+    if args.worlds is not None:
+        changes["num_worlds"] = args.worlds
+        changes["pool_size"] = max(args.worlds, 16)
+    if args.episodes is not None:
+        changes["eval_episodes"] = args.episodes
+    return ex.replace_budget(name, **changes)
+
+
+def _overrides(args: argparse.Namespace) -> dict | None:
+    return {} if getattr(args, "sim_defaults", False) else None
+
+
+def _command_line(argv: Sequence[str] | None) -> str:
+    return "jaxbt " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+
+
+def _print_table(rows: list[dict[str, Any]]) -> None:
+    from train.experiment_report import table_markdown
+
+    print(table_markdown(rows))
+
+
+# ---------------------------------------------------------------- commands
+
+
+def cmd_demo(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    if args.tree_only:
+        return demo_tree_only(args)
+    from train import experiments as ex
+
+    budget = _budget(args, "demo")
+    out = Path(args.out)
+    print(f"Training '{DEMO_CONFIGS[0]}' through Figure 15 for {budget.total_steps:,} world ticks "
+          f"({budget.num_worlds} worlds at once; the thesis trained 25,000 ticks of one world), "
+          f"then {budget.eval_episodes} evaluation missions each for it, Manual and Random.",
+          flush=True)
+    start = time.perf_counter()
+    rows = ex.run_experiment("exp1", out, budget, DEMO_CONFIGS, args.seed, _overrides(args),
+                             progress=not args.no_progress, command=_command_line(argv))
+    print(f"\nDone in {time.perf_counter() - start:.0f} s; results in {out}/\n")
+    _print_table(rows)
+    learned, manual = rows[0]["reward"]["mean"], rows[1]["reward"]["mean"]
+    verdict = "beats" if learned > manual else "does not beat"
+    print(f"{rows[0]['configuration']} {verdict} Manual on mean reward ({learned:.1f} vs "
+          f"{manual:.1f}).")
+    return 0
+
+
+def demo_tree_only(args: argparse.Namespace) -> int:
+    """The pre-training demo: compile the Figure 13 tree, tick it over random observations
+    and print its picture and trace."""
     import time
 
     import jax
@@ -23,7 +91,7 @@ def demo(args: argparse.Namespace) -> int:
     tree = examples.figure13()
     bt = jaxbt.compile(tree, obs=examples.figure13_obs(), command=examples.command_template(),
                        name="figure13")
-    B, T = args.worlds, args.ticks
+    B, T = args.worlds or 4096, args.ticks
     tick = jax.vmap(bt.tick, in_axes=(None, 0, 0, 0))
 
     def step(state, key):
@@ -62,15 +130,123 @@ def demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    from train import experiments as ex
+
+    config = ex.configuration(args.configuration)
+    if not config.learned:
+        print(f"error: {config.name!r} is not trained; use `jaxbt eval --manual/--random`",
+              file=sys.stderr)
+        return 2
+    budget = _budget(args, "quick")
+    out = Path(args.out) if args.out else Path("results") / config.slug
+    rows = ex.run_experiment("exp1", out, budget, [config.name], args.seed, _overrides(args),
+                             progress=not args.no_progress, command=_command_line(argv))
+    _print_table(rows)
+    print(f"policy: {out / 'checkpoints' / (config.slug + '.jbt')}")
+    return 0
+
+
+def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    from train import experiments as ex
+
+    budget = _budget(args, "full")
+    out = Path(args.out) if args.out else Path("results") / args.name
+    configs = args.only.split(",") if args.only else None
+    rows = ex.run_experiment(args.name, out, budget, configs, args.seed, _overrides(args),
+                             progress=not args.no_progress, command=_command_line(argv))
+    print()
+    _print_table(rows)
+    print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
+          "box_*.png, checkpoints/)")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    import jax
+
+    from train import experiments as ex
+    from train.evaluate import evaluate_learned
+    from train.rewards import fight_reward
+
+    del argv
+    fixed = [n for n, on in (("Manual", args.manual), ("Random", args.random),
+                             ("Random multi", args.random_multi)) if on]
+    if bool(fixed) == bool(args.checkpoint) or len(fixed) > 1:
+        print("error: give one of a checkpoint path, --manual, --random, --random-multi",
+              file=sys.stderr)
+        return 2
+    key = jax.random.key(args.seed)
+    if fixed:
+        config = ex.configuration(fixed[0])
+        result = ex.evaluate_fixed(config, ex.exp1_worlds(_overrides(args)), args.episodes or 50,
+                                   key)
+        row = ex.ConfigurationResult(config, result).row()
+    else:
+        config, trainer, params = ex.load_policy(args.checkpoint)
+        result = evaluate_learned(trainer, {ex.tt.FIGHT_NODE: params}, fight_reward,
+                                  args.episodes or 50, key)
+        row = ex.ConfigurationResult(config, result).row()
+    _print_table([row])
+    if args.json:
+        print(json.dumps(row))
+    return 0
+
+
+# ---------------------------------------------------------------- parser
+
+
+def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument("--budget", choices=("tiny", "quick", "demo", "full"), default=None,
+                   help=f"training budget preset (default {default})")
+    p.add_argument("--steps", type=_positive, default=None, help="world ticks per configuration")
+    p.add_argument("--worlds", type=_positive, default=None, help="worlds trained in parallel")
+    p.add_argument("--episodes", type=int, default=None, help="evaluation missions (50)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sim-defaults", action="store_true",
+                   help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="jaxbt", description="Behavior trees and learning nodes, compiled with JAX.")
+    parser = argparse.ArgumentParser(prog="jaxbt", description=(
+        "Behavior trees with learning nodes, trained in a JAX simulator (Experiment 1)."))
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("demo", help="tick the thesis's Figure 13 tree over random worlds")
-    p.add_argument("--worlds", type=_positive, default=4096, help="worlds ticked at once")
-    p.add_argument("--ticks", type=_positive, default=16, help="ticks per world")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random observations")
-    p.set_defaults(handler=demo)
+
+    p = sub.add_parser("demo", help="train DQN 5 obs; print its table beside Manual and Random")
+    p.add_argument("--tree-only", action="store_true",
+                   help="no training: tick Figure 13 over random observations (--worlds, default "
+                        "4096, --ticks)")
+    p.add_argument("--ticks", type=_positive, default=16, help="ticks per world (--tree-only)")
+    p.add_argument("--out", default="results/demo")
+    _budget_options(p, "demo")
+    p.set_defaults(run=cmd_demo)
+
+    p = sub.add_parser("train", help="train one configuration of Experiment 1")
+    p.add_argument("configuration", help='a Table 3 name, e.g. "DQN 5 obs" or dqn_5_obs')
+    p.add_argument("--out", default=None, help="results folder (results/<configuration>)")
+    p.add_argument("--quick", action="store_true", help="the quick budget")
+    _budget_options(p, "quick")
+    p.set_defaults(run=cmd_train)
+
+    p = sub.add_parser("experiment", help="run every configuration of an experiment")
+    p.add_argument("name", choices=("exp1",))
+    p.add_argument("--out", default=None, help="results folder (results/<name>)")
+    p.add_argument("--quick", action="store_true", help="the quick budget")
+    p.add_argument("--only", default=None, help="comma-separated configuration names")
+    _budget_options(p, "full")
+    p.set_defaults(run=cmd_experiment)
+
+    p = sub.add_parser("eval", help="evaluate a saved policy or a fixed tree over 50 missions")
+    p.add_argument("checkpoint", nargs="?", default=None, help="a policy .jbt from train")
+    p.add_argument("--manual", action="store_true", help="Figure 13")
+    p.add_argument("--random", action="store_true", help="Figure 15 with a uniform policy")
+    p.add_argument("--random-multi", action="store_true", help="as --random, MultiDiscrete")
+    p.add_argument("--episodes", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sim-defaults", action="store_true")
+    p.add_argument("--json", action="store_true", help="also print the row as JSON")
+    p.set_defaults(run=cmd_eval)
     return parser
 
 
@@ -82,9 +258,15 @@ def _positive(text: str) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `jaxbt` command."""
+    """Entry point of the `jaxbt` script."""
+    from train.experiments import ExperimentError
+
     args = build_parser().parse_args(argv)
-    return args.handler(args)
+    try:
+        return int(args.run(args, argv) or 0)
+    except ExperimentError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -55,7 +55,8 @@ def plot_curves(results: Sequence[Any], path: Path, window: int = 20) -> Path | 
                                 label=r.config.name, window=window)
         panel.set_title(f"{kind.upper()} nodes: mission return while training")
         panel.set_xlabel("world ticks (all worlds)")
-        panel.legend(fontsize=7)
+        if panel.get_legend_handles_labels()[0]:
+            panel.legend(fontsize=7)
     axes[0].set_ylabel("mean mission return (Table 2 reward)")
     return save_figure(figure, path)
 

@@ -1,0 +1,138 @@
+"""Experiment 1's registry, budgets, results folder and runner (tiny budgets)."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import numpy as np
+import pytest
+from PIL import Image
+
+from train import experiments as ex
+from train.evaluate import EvalResult
+
+THESIS_ROWS = ["DQN", "DQN 5 obs", "DQN continuous", "DQN 4 obs continuous", "DQN 8 move",
+               "DQN 8 move stop", "PPO", "PPO 5 obs", "PPO continuous", "PPO 4 obs continuous",
+               "PPO multi", "Manual", "Random", "Random multi"]
+
+
+def test_registry_has_table_3_in_order():
+    assert [c.name for c in ex.EXP1] == THESIS_ROWS
+    assert ex.configuration("dqn_5_obs").name == "DQN 5 obs"
+    assert ex.configuration("PPO MULTI").actions == "multi"
+    with pytest.raises(ex.ExperimentError, match="unknown configuration 'DQN 6 obs'"):
+        ex.configuration("DQN 6 obs")
+    with pytest.raises(ex.ExperimentError, match="unknown experiment 'exp9'"):
+        ex.experiment_configurations("exp9")
+
+
+def test_bad_configurations_are_refused_when_built():
+    with pytest.raises(ex.ExperimentError, match="kind must be one of"):
+        ex.Configuration("A3C", "a3c")
+    with pytest.raises(ex.ExperimentError, match="DQN takes a Discrete"):
+        ex.Configuration("DQN multi", "dqn", "5 obs", "multi")
+    with pytest.raises(ex.ExperimentError, match="Budget.num_worlds"):
+        ex.Budget(num_worlds=0)
+    with pytest.raises(ex.ExperimentError, match="unknown budget 'huge'"):
+        ex.budget_of("huge")
+
+
+@pytest.mark.parametrize("kind", ["dqn", "ppo"])
+def test_budget_rounds_to_whole_calls(kind):
+    b = ex.Budget(total_steps=100_000, num_worlds=64, dqn_rollout_steps=8, ppo_rollout_steps=32,
+                  updates_per_call=4)
+    cfg = b.tree_config(kind)
+    per_call = 64 * (8 if kind == "dqn" else 32) * 4
+    assert cfg.total_steps == (100_000 // per_call) * per_call
+    assert cfg.num_updates % cfg.updates_per_call == 0
+
+
+def test_learning_setups_build_for_every_learned_row():
+    for c in ex.EXP1:
+        if c.learned:
+            setup = ex.learning_setup(c, "tiny")
+            assert set(setup.learners) == {"Fight"}
+            assert setup.learners["Fight"].kind == c.kind
+        else:
+            with pytest.raises(ex.ExperimentError, match="is not trained"):
+                ex.learning_setup(c, "tiny")
+
+
+def _fake_result(config, rng):
+    n = 7
+    reward = rng.normal(100.0, 50.0, n)
+    health = rng.uniform(0.0, 20.0, n)
+    steps = rng.integers(100, 1000, n)
+    ev = EvalResult(reward, health, steps, health > 5)
+    curve = ({"env_steps": [1.0, 2.0, 3.0], "mission_return": [-1.0, 0.0, 2.0]}
+             if config.learned else {})
+    return ex.ConfigurationResult(config, ev, 1000 if config.learned else 0, 1.0, curve)
+
+
+def test_results_folder_has_every_row_and_figure(tmp_path):
+    from train.experiment_report import write_results
+
+    rng = np.random.default_rng(0)
+    results = [_fake_result(c, rng) for c in ex.EXP1]
+    paths = write_results(tmp_path, results, {"experiment": "exp1", "command": "jaxbt x",
+                                              "scenario": "skeleton_arena", "overrides": {}})
+    table = json.loads((tmp_path / "table.json").read_text())
+    assert [r["configuration"] for r in table["rows"]] == THESIS_ROWS
+    for row, r in zip(table["rows"], results, strict=True):
+        for metric in ("reward", "health", "steps"):
+            values = np.asarray(getattr(r.evaluation, metric), float)
+            assert row[metric] == pytest.approx(
+                {"max": values.max(), "min": values.min(), "mean": values.mean()})
+        assert row["training_steps"] == (1000 if r.config.learned else 0)
+        assert row["kills"] == int(np.sum(r.evaluation.terminated & (r.evaluation.health > 0)))
+    md = (tmp_path / "table.md").read_text()
+    assert "`jaxbt x`" in md and all(f"| {n} |" in md for n in THESIS_ROWS)
+    episodes = json.loads((tmp_path / "episodes.json").read_text())
+    assert episodes["Manual"]["reward"] == pytest.approx(results[11].evaluation.reward.tolist())
+    for name in ("learning_curves.png", "box_reward.png", "box_health.png", "box_steps.png"):
+        with Image.open(paths[name]) as img:
+            assert img.size[0] > 100 and img.size[1] > 100
+
+
+def test_run_experiment_fixed_rows_on_the_sim(tmp_path):
+    rows = ex.run_experiment("exp1", tmp_path, "tiny", ["Manual", "Random multi"], seed=3,
+                             progress=False, command="pytest")
+    table = json.loads((tmp_path / "table.json").read_text())
+    assert table["overrides"] == ex.EXP1_OVERRIDES and table["command"] == "pytest"
+    assert [r["configuration"] for r in table["rows"]] == ["Manual", "Random multi"] == [
+        r["configuration"] for r in rows]
+    for r in rows:
+        assert r["training_steps"] == 0
+        assert 0 <= r["health"]["min"] <= r["health"]["mean"] <= r["health"]["max"] <= 20
+        assert 1 <= r["steps"]["min"] <= r["steps"]["max"] <= 1000
+    episodes = json.loads((tmp_path / "episodes.json").read_text())
+    assert len(episodes["Manual"]["reward"]) == ex.BUDGETS["tiny"].eval_episodes
+
+
+@pytest.mark.slow
+def test_learned_row_trains_saves_and_reloads(tmp_path):
+    rows = ex.run_experiment("exp1", tmp_path, "tiny", ["DQN 5 obs"], progress=False)
+    assert rows[0]["training_steps"] == ex.BUDGETS["tiny"].tree_config("dqn").total_steps
+    config, trainer, params = ex.load_policy(tmp_path / "checkpoints" / "dqn_5_obs.jbt")
+    assert config.name == "DQN 5 obs"
+    from train.evaluate import evaluate_learned
+    from train.rewards import fight_reward
+
+    # the same policy, evaluated again with the run's evaluation key, gives the same table
+    again = evaluate_learned(trainer, {"Fight": params}, fight_reward,
+                             ex.BUDGETS["tiny"].eval_episodes,
+                             jax.random.split(jax.random.split(jax.random.key(0), 1)[0])[1])
+    assert again.summary() == pytest.approx({k: rows[0][k] for k in ("reward", "health",
+                                                                      "steps")})
+
+
+@pytest.mark.slow
+def test_manual_kills_reliably_and_random_does_not():
+    worlds = ex.exp1_worlds()
+    manual = ex.evaluate_fixed(ex.configuration("Manual"), worlds, 50, jax.random.key(0))
+    random = ex.evaluate_fixed(ex.configuration("Random"), worlds, 50, jax.random.key(0))
+    manual_kills = np.sum(manual.terminated & (manual.health > 0))
+    random_kills = np.sum(random.terminated & (random.health > 0))
+    assert manual_kills >= 45 and random_kills <= 10
+    assert manual.reward.mean() > random.reward.mean() + 1000
