@@ -1,0 +1,114 @@
+"""Trainer API on gymnax CartPole-v1: both algorithms solve it within a fixed budget; chunked
+and whole runs agree bit for bit; vmapped seeds are independent; bad configs are refused."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from train import dqn, ppo
+from train.envs import make_gymnax
+
+ENV, ENV_PARAMS = make_gymnax("CartPole-v1")
+SOLVED = 475.0
+SMALL = {
+    "ppo": (ppo, ppo.PPOConfig(num_envs=4, n_steps=16, num_minibatches=2, update_epochs=2,
+                               total_timesteps=4 * 16 * 6, updates_per_call=2)),
+    "dqn": (dqn, dqn.DQNConfig(num_envs=4, learning_starts=40, buffer_size=512, batch_size=16,
+                               target_update_interval=40, total_timesteps=4 * 60,
+                               updates_per_call=20)),
+}
+
+
+def _solve(module, config, seed):
+    trainer = module.make_train(config, ENV, ENV_PARAMS)
+    state, metrics = jax.jit(trainer.train)(jax.random.key(seed))
+    returns = trainer.evaluate(state.params, jax.random.key(10_000), 100)
+    return trainer, state, metrics, np.asarray(returns)
+
+
+def test_ppo_solves_cartpole():
+    config = ppo.PPOConfig.cartpole()
+    _, state, metrics, returns = _solve(ppo, config, 0)
+    assert returns.shape == (100,)
+    assert returns.mean() >= SOLVED, returns.mean()
+    assert int(state.env_steps) == config.num_updates * config.batch_size
+    assert metrics["episode_return"].shape == (config.num_updates,)
+
+
+def test_dqn_solves_cartpole():
+    config = dqn.DQNConfig.cartpole()
+    _, state, _, returns = _solve(dqn, config, 0)
+    assert returns.mean() >= SOLVED, returns.mean()
+    assert int(state.grad_steps) > 0
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_chunked_updates_equal_the_whole_run_bit_for_bit(algo):
+    module, config = SMALL[algo]
+    trainer = module.make_train(config, ENV, ENV_PARAMS)
+    key = jax.random.key(7)
+    whole, whole_metrics = jax.jit(trainer.train)(key)
+    state = jax.jit(trainer.init)(key)
+    update = jax.jit(trainer.update)
+    chunks = []
+    for _ in range(trainer.num_updates // config.updates_per_call):
+        state, m = update(state)
+        chunks.append(m)
+    for a, b in zip(jax.tree.leaves(state), jax.tree.leaves(whole), strict=True):
+        if jnp.issubdtype(a.dtype, jax.dtypes.prng_key):
+            a, b = jax.random.key_data(a), jax.random.key_data(b)
+        np.testing.assert_array_equal(a, b)
+    joined = jax.tree.map(lambda *xs: np.concatenate(xs), *chunks)
+    for name in ("loss", "episode_return", "env_steps"):
+        np.testing.assert_array_equal(joined[name], whole_metrics[name])
+
+
+@pytest.mark.parametrize("algo", ["ppo", "dqn"])
+def test_vmapped_seeds_are_independent_and_match_single_runs(algo):
+    module, config = SMALL[algo]
+    trainer = module.make_train(config, ENV, ENV_PARAMS)
+    keys = jax.random.split(jax.random.key(1), 2)
+    inits = jax.vmap(trainer.init)(keys)
+    kernels = [x for x in jax.tree.leaves(inits.params) if x.ndim == 3]
+    assert all(not np.allclose(k[0], k[1]) for k in kernels)  # no shared init key
+    states, _ = jax.jit(jax.vmap(trainer.train))(keys)
+    single, _ = jax.jit(trainer.train)(keys[1])
+    for a, b in zip(jax.tree.leaves(states.params), jax.tree.leaves(single.params), strict=True):
+        np.testing.assert_allclose(a[1], b, rtol=1e-4, atol=1e-5)
+    assert not np.allclose(np.asarray(states.env.obs[0]), np.asarray(states.env.obs[1]))
+
+
+def test_act_and_evaluate_are_greedy_and_deterministic():
+    module, config = SMALL["ppo"]
+    trainer = module.make_train(config, ENV, ENV_PARAMS)
+    state = trainer.init(jax.random.key(0))
+    obs = jax.random.normal(jax.random.key(1), (6, 4))
+    a1 = trainer.act(state.params, obs, jax.random.key(2))
+    a2 = trainer.act(state.params, obs, jax.random.key(3))
+    np.testing.assert_array_equal(a1, a2)  # greedy ignores the key
+    r1 = trainer.evaluate(state.params, jax.random.key(4), 5)
+    r2 = trainer.evaluate(state.params, jax.random.key(4), 5)
+    np.testing.assert_array_equal(r1, r2)
+
+
+def test_bad_configs_name_the_field():
+    with pytest.raises(ValueError, match="num_minibatches"):
+        ppo.PPOConfig(num_envs=3, n_steps=5, num_minibatches=4)
+    with pytest.raises(ValueError, match="updates_per_call"):
+        ppo.PPOConfig(num_envs=4, n_steps=16, total_timesteps=64 * 3, updates_per_call=2)
+    with pytest.raises(ValueError, match="tau"):
+        dqn.DQNConfig(tau=0.0)
+    with pytest.raises(ValueError, match="total_timesteps"):
+        dqn.DQNConfig(total_timesteps=3, num_envs=4)
+
+
+def test_presets_carry_the_stable_baselines_defaults():
+    p = ppo.PPOConfig.stable_baselines()
+    assert (p.n_steps, p.num_minibatches, p.update_epochs, p.learning_rate, p.ent_coef,
+            p.vf_coef, p.clip_eps, p.gamma, p.gae_lambda, p.max_grad_norm) == (
+        128, 4, 4, 2.5e-4, 0.01, 0.5, 0.2, 0.99, 0.95, 0.5)
+    d = dqn.DQNConfig.stable_baselines()
+    assert (d.learning_rate, d.buffer_size, d.exploration_fraction, d.exploration_final_eps,
+            d.train_freq, d.batch_size, d.learning_starts, d.target_update_interval, d.gamma,
+            d.double_q, d.dueling) == (5e-4, 50_000, 0.1, 0.02, 1, 32, 1000, 500, 0.99, True, True)
