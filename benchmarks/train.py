@@ -281,7 +281,7 @@ def profile_ours(quick: bool) -> dict[str, Any]:
 
     env, params = cartpole()
     spec = ActionSpec.from_space(env.action_space(params))
-    repeats = 3 if quick else 7
+    repeats = 2 if quick else 7
     out: dict[str, Any] = {}
 
     def transitions(key, shape):
@@ -300,15 +300,12 @@ def profile_ours(quick: bool) -> dict[str, Any]:
             mask,
         )
 
-    for name, config in (
-        ("ppo_sb3_defaults", ours_ppo_same(8 * 2048)),
-        (
-            "ppo_128x4x4",
-            ours_ppo_same(8 * 2048).replace(
-                n_steps=128, num_minibatches=4, update_epochs=4, total_timesteps=8 * 128
-            ),
-        ),
-    ):
+    ppo_configs = {"ppo_sb3_defaults": ours_ppo_same(8 * 2048)}
+    if not quick:
+        ppo_configs["ppo_128x4x4"] = ours_ppo_same(8 * 2048).replace(
+            n_steps=128, num_minibatches=4, update_epochs=4, total_timesteps=8 * 128
+        )
+    for name, config in ppo_configs.items():
         network, tx = ppo.make_network(config, spec), ppo.make_optimizer(config)
         net = network.init(jax.random.key(0), jnp.zeros(4))
         opt = tx.init(net)
@@ -521,7 +518,7 @@ def markdown(
     for name, r in same.items():
         lines.append(
             f"| {name} | {r.steps} | {fmt(r.steps_per_s)} | {fmt(r.wall_s)} | "
-            f"{fmt(r.compile_s)} | {fmt(r.gflops)} | {fmt(r.eval_return)} |"
+            f"{fmt(round(r.compile_s, 2))} | {fmt(r.gflops)} | {fmt(r.eval_return)} |"
         )
     lines += [
         "",
@@ -630,11 +627,11 @@ def main() -> None:
     }
     log("(b) ours ppo")
     best["ppo"] = ours_to_target(ppo.make_train, ppo.PPOConfig.cartpole(), eval_every_updates=5)
-    log(f"(b) ours ppo done: {best['ppo']}; ours dqn")
-    best["dqn"] = ours_to_target(dqn.make_train, dqn.DQNConfig.cartpole(), eval_every_updates=250)
+    log(f"(b) ours ppo done: {best['ppo']}")
     if quick:
-        notes.append("--quick: peers' time to 475 not run (null).")
+        notes.append("--quick: DQN's and the peers' time to 475 not run (null).")
     else:
+        best["dqn"] = ours_to_target(dqn.make_train, dqn.DQNConfig.cartpole(), 250)
         for lib in libs:
             log(f"(b) {lib}")
             best[f"{lib}_ppo"] = peer_to_target(lib, "ppo", budgets["peer_ppo"], 4096)
@@ -678,7 +675,11 @@ def main() -> None:
     result = {
         "bench": "train",
         "steps_per_s": {k: get(same, k, "steps_per_s") for k in keys},
-        "eval_return": {k: get(best, k, "eval_return") for k in keys},
+        # From the best-settings runs (b); where (b) was not run (--quick), from the runs of (a).
+        "eval_return": {
+            k: get(best, k, "eval_return") if k in best else get(same, k, "eval_return")
+            for k in keys
+        },
         "seconds_to_475": {k: get(best, k, "seconds_to_475") for k in keys},
         "wall_s_same_hparams": {k: get(same, k, "wall_s") for k in keys},
         "gflops_same_hparams": {k: get(same, k, "gflops") for k in keys},
