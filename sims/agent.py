@@ -66,6 +66,7 @@ def walk(grid: jax.Array, agent: Agent, command: Command, params: Params) -> Age
     wish = wish / jnp.maximum(jnp.linalg.norm(wish), 1.0)
     speed = jnp.where(command["slow"], params.sneak_speed, params.walk_speed)
     vy = jnp.where(command["jump"] & agent.on_ground, params.jump_velocity, agent.vel[1])
+    vy = jnp.where(vy == 0, -1e-3, vy)  # a resting body probes the ground below it
     delta = jnp.stack([wish[0] * speed + agent.vel[0], vy, wish[1] * speed + agent.vel[2]])
     pos, hit = move_box(grid, agent.pos, delta, const.AGENT_HALF_WIDTH, const.AGENT_HEIGHT)
     landed = hit[1] & (delta[1] < 0)

@@ -76,6 +76,7 @@ def act(
     ahead = mobs.pos + jnp.stack([wish[:, 0] * 0.6, jnp.full_like(dist, 0.5), wish[:, 1] * 0.6], -1)
     step_up = solid_at(grid, cell_of(ahead)) & mobs.on_ground & jnp.any(wish != 0, axis=-1)
     vy = jnp.where(step_up, params.jump_velocity, mobs.vel[:, 1])
+    vy = jnp.where(vy == 0, -1e-3, vy)  # a resting body probes the ground below it
     delta = jnp.stack(
         [wish[:, 0] * speed + mobs.vel[:, 0], vy, wish[:, 1] * speed + mobs.vel[:, 2]], -1
     )
