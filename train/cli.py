@@ -34,6 +34,8 @@ def _budget(args: argparse.Namespace, default: str) -> Any:
         changes["pool_size"] = max(args.worlds, 16)
     if args.episodes is not None:
         changes["eval_episodes"] = args.episodes
+    if getattr(args, "eval_mode", None) is not None:
+        changes["eval_mode"] = args.eval_mode
     return ex.replace_budget(name, **changes)
 
 
@@ -159,15 +161,35 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     _print_table(rows)
     print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
           "box_*.png, checkpoints/)")
+    if args.write_benchmarks:
+        _write_benchmarks_section(args.name, out, rows)
     return 0
+
+
+def _write_benchmarks_section(name: str, out: Path, rows: list[dict[str, Any]]) -> None:
+    """Put the table and its comparison with the thesis into BENCHMARKS.md (section `name`)."""
+    import importlib.util
+
+    from train import experiments as ex
+    from train.experiment_report import ordering_markdown, table_markdown
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "_report.py"
+    spec = importlib.util.spec_from_file_location("_report", path)
+    report = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(report)
+    meta = json.loads((out / "table.json").read_text())
+    md = (f"## Experiment 1 (Table 3), `{meta.get('command')}`\n\n"
+          f"Arena `skeleton_arena` with overrides `{meta.get('overrides')}`; budget "
+          f"`{meta.get('budget')}`.\n\n" + table_markdown(rows) + "\n"
+          + ordering_markdown(rows, ex.THESIS_MEAN_REWARD))
+    report.write_section(name, md)
+    print(f"wrote the {name} section of {report.BENCHMARKS_MD}")
 
 
 def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import jax
 
     from train import experiments as ex
-    from train.evaluate import evaluate_learned
-    from train.rewards import fight_reward
 
     del argv
     fixed = [n for n, on in (("Manual", args.manual), ("Random", args.random),
@@ -184,8 +206,8 @@ def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
         row = ex.ConfigurationResult(config, result).row()
     else:
         config, trainer, params = ex.load_policy(args.checkpoint)
-        result = evaluate_learned(trainer, {ex.tt.FIGHT_NODE: params}, fight_reward,
-                                  args.episodes or 50, key)
+        result = ex.evaluate_policy(trainer, {ex.tt.FIGHT_NODE: params}, args.episodes or 50,
+                                    key, args.eval_mode)
         row = ex.ConfigurationResult(config, result).row()
     _print_table([row])
     if args.json:
@@ -203,6 +225,8 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--worlds", type=_positive, default=None, help="worlds trained in parallel")
     p.add_argument("--episodes", type=int, default=None, help="evaluation missions (50)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-mode", choices=("as_trained", "greedy"), default=None,
+                   help="how learned nodes act in evaluation (default as_trained)")
     p.add_argument("--sim-defaults", action="store_true",
                    help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -234,6 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="results folder (results/<name>)")
     p.add_argument("--quick", action="store_true", help="the quick budget")
     p.add_argument("--only", default=None, help="comma-separated configuration names")
+    p.add_argument("--write-benchmarks", action="store_true",
+                   help="also write the table into BENCHMARKS.md (section 'exp1')")
     _budget_options(p, "full")
     p.set_defaults(run=cmd_experiment)
 
@@ -246,6 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sim-defaults", action="store_true")
     p.add_argument("--json", action="store_true", help="also print the row as JSON")
+    p.add_argument("--eval-mode", choices=("as_trained", "greedy"), default="as_trained",
+                   help="how the learned node acts (default: as trained, see Budget.eval_mode)")
     p.set_defaults(run=cmd_eval)
     return parser
 

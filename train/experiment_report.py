@@ -37,6 +37,29 @@ def table_markdown(rows: Sequence[Mapping[str, Any]], title: str | None = None) 
     return "\n".join(lines) + "\n"
 
 
+def ordering_markdown(rows: Sequence[Mapping[str, Any]],
+                      thesis: Mapping[str, float]) -> str:
+    """Our mean rewards and ranks beside the thesis's (Table 3), and the claims of issue 5:
+    which learned rows beat Manual and which beat Random."""
+    ours = {r["configuration"]: r["reward"]["mean"] for r in rows}
+    names = [n for n in ours if n in thesis]
+    ours_rank = {n: i + 1 for i, n in enumerate(sorted(names, key=lambda n: -ours[n]))}
+    thesis_rank = {n: i + 1 for i, n in enumerate(sorted(names, key=lambda n: -thesis[n]))}
+    lines = ["| Configuration | our mean reward | our rank | thesis mean reward | thesis rank |",
+             "|---|---|---|---|---|"]
+    for n in names:
+        lines.append(f"| {n} | {ours[n]:.1f} | {ours_rank[n]} | {thesis[n]:.1f} | "
+                     f"{thesis_rank[n]} |")
+    learned = [r for r in rows if r.get("training_steps")]
+    out = "\n".join(lines) + "\n"
+    for ref in ("Manual", "Random"):
+        if ref in ours and learned:
+            beat = [r["configuration"] for r in learned if r["reward"]["mean"] > ours[ref]]
+            out += (f"\nLearned rows beating {ref} ({ours[ref]:.1f}): {len(beat)} of "
+                    f"{len(learned)}" + (f" ({', '.join(beat)})" if beat else "") + ".\n")
+    return out
+
+
 def plot_curves(results: Sequence[Any], path: Path, window: int = 20) -> Path | None:
     """Figure 16: mission return during training against world ticks, one line per learned
     configuration (DQN and PPO in two panels)."""
@@ -101,4 +124,5 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
     return paths
 
 
-__all__ = ["METRICS", "plot_boxes", "plot_curves", "table_markdown", "write_results"]
+__all__ = ["METRICS", "ordering_markdown", "plot_boxes", "plot_curves", "table_markdown",
+           "write_results"]

@@ -29,7 +29,7 @@ import numpy as np
 from train import thesis_trees as tt
 from train.checkpoint import read_checkpoint_info, save_params
 from train.dqn import DQNConfig
-from train.evaluate import EvalResult, evaluate_learned, evaluate_tree
+from train.evaluate import EvalResult, evaluate_tree
 from train.ppo import PPOConfig
 from train.rewards import fight_reward
 from train.tree_env import SimWorlds
@@ -45,6 +45,7 @@ from train.tree_train import (
 )
 
 KINDS = ("dqn", "ppo", "manual", "random")
+EVAL_MODES = ("as_trained", "greedy")
 
 
 class ExperimentError(ValueError):
@@ -114,6 +115,15 @@ EXP1: tuple[Configuration, ...] = (
 
 EXPERIMENTS: dict[str, tuple[Configuration, ...]] = {"exp1": EXP1}
 
+THESIS_MEAN_REWARD: dict[str, float] = {
+    "DQN": 1506.12, "DQN 5 obs": 1809.46, "DQN continuous": 980.88,
+    "DQN 4 obs continuous": 2145.75, "DQN 8 move": -94.16, "DQN 8 move stop": 1859.6,
+    "PPO": 1555.62, "PPO 5 obs": 1713.95, "PPO continuous": 689.50,
+    "PPO 4 obs continuous": 1639.80, "PPO multi": 1716.9, "Manual": 1651.56, "Random": -774.9,
+    "Random multi": 1620.33,
+}
+"""Table 3's mean rewards (thesis, 50 evaluation missions in Malmö), for comparison."""
+
 
 def configuration(name: str, experiment: str = "exp1") -> Configuration:
     """One configuration of an experiment by its Table 3 name (case-insensitive; '_' = ' ')."""
@@ -166,8 +176,11 @@ class Budget:
     """How long each learned configuration trains, and how it is evaluated.
 
     `total_steps` world ticks summed over `num_worlds` worlds (the thesis: 25 000 ticks of one
-    world); evaluation every `eval_every` updates on `curve_episodes` missions for the
-    learning curves, and `eval_episodes` missions for the table (the thesis: 50).
+    world), then `eval_episodes` evaluation missions (the thesis: 50). `eval_mode` is how a
+    learned node acts in them: "as_trained" (DQN epsilon-greedy at its final epsilon, PPO
+    sampling from its policy: what Stable-Baselines' `predict` does by default, as the
+    thesis evaluated) or "greedy" (argmax; a deterministic policy can loop forever in a state
+    it never leaves, and does here: see README).
     """
 
     total_steps: int = 2_000_000
@@ -177,12 +190,16 @@ class Budget:
     updates_per_call: int = 8
     eval_episodes: int = 50
     pool_size: int = 256
+    eval_mode: str = "as_trained"
 
     def __post_init__(self) -> None:
         for f in ("total_steps", "num_worlds", "dqn_rollout_steps", "ppo_rollout_steps",
                   "updates_per_call", "eval_episodes", "pool_size"):
             if int(getattr(self, f)) < 1:
                 raise ExperimentError(f"Budget.{f} must be >= 1, got {getattr(self, f)}")
+        if self.eval_mode not in EVAL_MODES:
+            raise ExperimentError(f"Budget.eval_mode must be one of {EVAL_MODES}, got "
+                                  f"{self.eval_mode!r}")
 
     def tree_config(self, kind: str) -> TreeConfig:
         """The tree run's settings for a DQN or PPO node, total steps rounded down to whole
@@ -198,11 +215,12 @@ class Budget:
 BUDGETS: dict[str, Budget] = {
     "full": Budget(),
     "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
+    "demo": Budget(total_steps=1_048_576, num_worlds=256),
     "tiny": Budget(total_steps=4096, num_worlds=16, dqn_rollout_steps=4, ppo_rollout_steps=8,
                    updates_per_call=4, eval_episodes=4, pool_size=16),
 }
-"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'quick': 262k; 'tiny': for
-tests."""
+"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'demo' (`jaxbt demo`): 1M;
+'quick': 262k; 'tiny': for tests."""
 
 
 def budget_of(budget: str | Budget) -> Budget:
@@ -310,8 +328,8 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
     result = train_tree(setup, k_train, log_dir=log_dir, progress=progress)
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
-    evaluation = evaluate_learned(result.trainer, result.params, fight_reward,
-                                  budget.eval_episodes, k_eval)
+    evaluation = evaluate_policy(result.trainer, result.params, budget.eval_episodes, k_eval,
+                                 budget.eval_mode)
     if out_dir is not None:
         ckpt = Path(out_dir) / "checkpoints"
         ckpt.mkdir(parents=True, exist_ok=True)
@@ -319,6 +337,27 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
                     result.params[tt.FIGHT_NODE], worlds)
     return ConfigurationResult(config, evaluation, int(result.state.env_steps), seconds,
                                _curve(result.history), result.params, result.trainer)
+
+
+def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "as_trained"
+                      ) -> dict[str, Any]:
+    """The tick parameters a trained tree is evaluated with (see `Budget.eval_mode`)."""
+    if mode == "greedy":
+        return trainer.greedy_params(params)
+    if mode != "as_trained":
+        raise ExperimentError(f"eval mode must be one of {EVAL_MODES}, got {mode!r}")
+    explore = {}
+    for name, bound in trainer.learners.items():
+        cfg = bound.config
+        explore[name] = cfg.exploration_final_eps if bound.learner.kind == "dqn" else 1.0
+    return trainer.act_params(params, explore)
+
+
+def evaluate_policy(trainer: TreeTrainer, params: Mapping[str, Any], n_episodes: int,
+                    key: jax.Array, mode: str = "as_trained") -> EvalResult:
+    """Evaluate a trained tree over `n_episodes` missions with Table 2's reward."""
+    return evaluate_tree(trainer.tree, evaluation_params(trainer, params, mode),
+                         trainer.setup.env, fight_reward, n_episodes, key)
 
 
 def save_policy(path: str | Path, config: Configuration, trainer: TreeTrainer, params: Any,
@@ -401,9 +440,9 @@ def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
 
 
 __all__ = [
-    "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "EXP1", "EXP1_OVERRIDES",
-    "EXPERIMENTS", "ExperimentError", "budget_of", "configuration", "dqn_algorithm",
-    "evaluate_fixed", "exp1_worlds", "experiment_configurations", "learning_setup",
-    "load_policy", "ppo_algorithm", "save_policy", "replace_budget", "run_configurations",
-    "run_experiment", "train_configuration",
+    "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "EVAL_MODES", "EXP1",
+    "EXP1_OVERRIDES", "EXPERIMENTS", "ExperimentError", "THESIS_MEAN_REWARD", "budget_of",
+    "configuration", "dqn_algorithm", "evaluate_fixed", "evaluate_policy", "evaluation_params",
+    "exp1_worlds", "experiment_configurations", "learning_setup", "load_policy", "ppo_algorithm",
+    "replace_budget", "run_configurations", "run_experiment", "save_policy", "train_configuration",
 ]

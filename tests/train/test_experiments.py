@@ -116,13 +116,9 @@ def test_learned_row_trains_saves_and_reloads(tmp_path):
     assert rows[0]["training_steps"] == ex.BUDGETS["tiny"].tree_config("dqn").total_steps
     config, trainer, params = ex.load_policy(tmp_path / "checkpoints" / "dqn_5_obs.jbt")
     assert config.name == "DQN 5 obs"
-    from train.evaluate import evaluate_learned
-    from train.rewards import fight_reward
-
     # the same policy, evaluated again with the run's evaluation key, gives the same table
-    again = evaluate_learned(trainer, {"Fight": params}, fight_reward,
-                             ex.BUDGETS["tiny"].eval_episodes,
-                             jax.random.split(jax.random.split(jax.random.key(0), 1)[0])[1])
+    again = ex.evaluate_policy(trainer, {"Fight": params}, ex.BUDGETS["tiny"].eval_episodes,
+                               jax.random.split(jax.random.split(jax.random.key(0), 1)[0])[1])
     assert again.summary() == pytest.approx({k: rows[0][k] for k in ("reward", "health",
                                                                       "steps")})
 
@@ -136,3 +132,20 @@ def test_manual_kills_reliably_and_random_does_not():
     random_kills = np.sum(random.terminated & (random.health > 0))
     assert manual_kills >= 45 and random_kills <= 10
     assert manual.reward.mean() > random.reward.mean() + 1000
+
+
+def test_ordering_against_the_thesis():
+    from train.experiment_report import ordering_markdown
+
+    def row(name, mean, steps=0):
+        return {"configuration": name, "reward": {"mean": mean}, "training_steps": steps}
+
+    rows = [row("DQN 5 obs", 1200.0, 10), row("PPO", -500.0, 10), row("Manual", 1000.0),
+            row("Random", -400.0)]
+    md = ordering_markdown(rows, ex.THESIS_MEAN_REWARD)
+    # ours: DQN 5 obs, Manual, Random, PPO; thesis: DQN 5 obs 1809, Manual 1652, PPO 1556, Random
+    assert "| DQN 5 obs | 1200.0 | 1 | 1809.5 | 1 |" in md
+    assert "| PPO | -500.0 | 4 | 1555.6 | 3 |" in md
+    assert "| Random | -400.0 | 3 | -774.9 | 4 |" in md
+    assert "beating Manual (1000.0): 1 of 2 (DQN 5 obs)" in md
+    assert "beating Random (-400.0): 1 of 2 (DQN 5 obs)" in md
