@@ -174,19 +174,25 @@ def test_time_limit_truncates(env, start):
 
 
 def test_aiming_and_attacking_kills_the_skeleton(env, start):
-    """Target + attack every tick from the start: the episode terminates with the enemy's death
-    and the returns add up to Table 2 over the recorded damage."""
+    """A scripted fighter (aim every other tick, close in, one swing per 12 ticks so each hit
+    lands at full strength past the invulnerability) ends the episode by an event, and the
+    returns add up to Table 2 over the recorded damage."""
     _, world = start
-    params = env.default_params.replace(time_limit=jnp.int32(600))
-    # walk up to the skeleton first, then alternate aiming and attacking
+    params = env.default_params.replace(time_limit=jnp.int32(1000))
+    forward, stop, stop_attack = (FIGHT_ACTIONS.names.index(n)
+                                  for n in ("move forward", "stop move", "stop attack"))
     total, dealt, taken, steps = 0.0, 0.0, 0.0, 0
     term = trunc = False
     obs = start[0]
-    while not (term or trunc) and steps < 600:
-        d = 10 * float(obs[0])  # "enemy distance / 10"
-        action = 0 if d > 2.5 else (TARGET if steps % 2 else ATTACK)
-        if d <= 2.5 and steps % 3 == 0:
-            action = 2  # stop move
+    while not (term or trunc) and steps < 1000:
+        distance = 10 * float(obs[0])  # "enemy distance / 10"
+        phase = steps % 12
+        if phase in (3, 4):
+            action = ATTACK if phase == 3 else stop_attack
+        elif phase % 2 == 0:
+            action = TARGET
+        else:
+            action = forward if distance > 2.8 else stop
         obs, world, reward, term, trunc, info = jit_step(env, jax.random.key(steps), world,
                                                          jnp.int32(action), params)
         term, trunc = bool(term), bool(trunc)
@@ -198,5 +204,6 @@ def test_aiming_and_attacking_kills_the_skeleton(env, start):
     killed = bool(world.events.enemy_killed)
     died = bool(world.events.agent_died)
     assert killed or died
+    assert dealt > 0
     expected = -0.1 * steps + 10 * dealt - 10 * taken + 1000 * killed - 1000 * died
     assert total == pytest.approx(expected, rel=1e-4, abs=1e-2)
