@@ -1,8 +1,8 @@
 """World-steps per second of every sims scenario beside Craftax-Classic, at several batch sizes.
 
 Protocol: each measurement runs T steps of a batch of worlds as one jitted `lax.scan` of
-`vmap(step)`; the commands (sims) or actions (Craftax) are drawn inside the scan from per-step
-keys, the same way for every scenario. `skeleton_arena_tree` ticks the Figure 13 tree
+`vmap(step)`; the commands (sims) or actions (Craftax) are drawn inside the scan from one key
+per step, the same way for every scenario. `skeleton_arena_tree` ticks the Figure 13 tree
 (`jaxbt.examples.figure13`, compiled with `jaxbt.compile`) on each world's observation and steps
 the world with its command (observe + tick + step). Craftax-Classic (symbolic observations) is
 stepped through its inner `step_env`, without the per-step auto-reset that regenerates a world
@@ -42,22 +42,29 @@ TARGETS = {"skeleton_arena_tree": 1_000_000, "obstacle_arena": 1_000_000,
            "mob_rotation": 1_000_000, "skeleton_arena": 1_000_000, "house_building": 500_000}
 
 
-def random_command(key: jax.Array) -> commands.Command:
-    """One random command touching every field, the same distribution for every scenario."""
-    k = jax.random.split(key, 10)
-    cmd = commands.noop()
-    cmd["forward"] = jax.random.randint(k[0], (), -1, 2)
-    cmd["strafe"] = jax.random.randint(k[1], (), -1, 2)
-    cmd["attack"] = jax.random.randint(k[2], (), 0, 2)
-    cmd["jump"] = jax.random.bernoulli(k[3], 0.1)
-    cmd["turn"] = jax.random.uniform(k[4], (), minval=-30.0, maxval=30.0)
-    cmd["pitch"] = jax.random.uniform(k[5], (), minval=-10.0, maxval=10.0)
-    cmd["look_at_enemy"] = jax.random.bernoulli(k[6], 0.2)
-    cmd["select"] = jnp.where(jax.random.bernoulli(k[7], 0.05),
-                              jax.random.randint(k[7], (), 0, sims.constants.N_ITEMS), -1)
-    cmd["craft"] = jnp.where(jax.random.bernoulli(k[8], 0.05),
-                             jax.random.randint(k[8], (), 0, sims.constants.N_RECIPES), -1)
-    cmd["place"] = jax.random.bernoulli(k[9], 0.1)
+def random_commands(key: jax.Array, n: int) -> commands.Command:
+    """n random commands touching every field, from one draw of random bits for the batch (a
+    key split per world would cost more than a world step), the same for every scenario:
+    forward/strafe uniform over -1/0/1, attack 0/1, jump and place 1/8 of ticks, aim at the enemy
+    1/4, select an item and craft a recipe 1/16 each, turn in [-30, 30) and pitch in [-10, 10)."""
+    bits = jax.random.bits(key, (3, n), jnp.uint32)
+    w = bits[0]
+
+    def field(shift: int, width: int) -> jax.Array:
+        return ((w >> shift) & ((1 << width) - 1)).astype(jnp.int32)
+
+    unit = (bits[1:] >> 8).astype(jnp.float32) / float(1 << 24)  # uniform [0, 1)
+    cmd = {k: jnp.broadcast_to(v, (n,)) for k, v in commands.noop().items()}
+    cmd["forward"] = field(0, 8) % 3 - 1
+    cmd["strafe"] = field(8, 8) % 3 - 1
+    cmd["attack"] = field(16, 1)
+    cmd["jump"] = field(17, 3) == 0
+    cmd["place"] = field(20, 3) == 0
+    cmd["look_at_enemy"] = field(23, 2) == 0
+    cmd["select"] = jnp.where(field(25, 2) == 0, field(0, 16) % sims.constants.N_ITEMS, -1)
+    cmd["craft"] = jnp.where(field(27, 2) == 0, field(8, 16) % sims.constants.N_RECIPES, -1)
+    cmd["turn"] = unit[0] * 60.0 - 30.0
+    cmd["pitch"] = unit[1] * 20.0 - 10.0
     return cmd
 
 
@@ -92,7 +99,7 @@ def sims_random_run(params: Any, n: int, steps: int) -> Callable:
 
     def run(worlds, key):
         def body(worlds, k):
-            cmd = jax.vmap(random_command)(jax.random.split(k, n))
+            cmd = random_commands(k, n)
             return jax.vmap(sims.step, in_axes=(0, 0, None))(worlds, cmd, params), None
 
         return jax.lax.scan(body, worlds, jax.random.split(key, steps))[0]
@@ -168,7 +175,7 @@ def profile(scenario: str, n: int, warm_steps: int = 30) -> list[tuple[str, floa
     step_mod = importlib.import_module("sims.step")
     obs_mod = importlib.import_module("sims.observe")
     worlds, params = sims_worlds(scenario, n)
-    cmd = jax.jit(jax.vmap(random_command))(jax.random.split(jax.random.key(1), n))
+    cmd = jax.jit(random_commands, static_argnums=1)(jax.random.key(1), n)
     stepper = jax.jit(jax.vmap(sims.step, in_axes=(0, 0, None)))
     for _ in range(warm_steps):
         worlds = stepper(worlds, cmd, params)
