@@ -56,8 +56,10 @@ def _health(obs: Any) -> jax.Array:
 
 
 def make_evaluator(tree: CompiledTree, env: WorldEnv, reward_fn: RewardFn, n_episodes: int,
-                   max_steps: int | None = None):
-    """A jitted `evaluate(params, key) -> (reward, health, steps, terminated)` (device arrays)."""
+                   max_steps: int | None = None, reset: Any = None):
+    """A jitted `evaluate(params, key) -> (reward, health, steps, terminated)` (device arrays).
+    `reset(key, n) -> (obs, world)` (batched) chooses the missions' first worlds (default
+    `env.reset` per world), e.g. one enemy type per mission index."""
     if n_episodes < 1:
         raise ValueError(f"evaluate_tree: n_episodes must be >= 1, got {n_episodes}")
     limit = int(env.time_limit if max_steps is None else max_steps)
@@ -86,7 +88,10 @@ def make_evaluator(tree: CompiledTree, env: WorldEnv, reward_fn: RewardFn, n_epi
     @jax.jit
     def evaluate(params: Any, key: jax.Array):
         k_reset, k_run = jax.random.split(key)
-        obs, world = jax.vmap(env.reset)(jax.random.split(k_reset, n))
+        if reset is None:
+            obs, world = jax.vmap(env.reset)(jax.random.split(k_reset, n))
+        else:
+            obs, world = reset(k_reset, n)
         tree_state = jax.vmap(lambda _: tree.init())(jnp.arange(n))
         f = jnp.zeros((n,), bool)
         s = _Loop(obs, world, tree_state, k_run, f, f, jnp.zeros((n,), jnp.float32),
@@ -99,14 +104,15 @@ def make_evaluator(tree: CompiledTree, env: WorldEnv, reward_fn: RewardFn, n_epi
 
 
 def evaluate_tree(tree: CompiledTree, params: Any, env: WorldEnv, reward_fn: RewardFn,
-                  n_episodes: int, key: jax.Array, max_steps: int | None = None) -> EvalResult:
+                  n_episodes: int, key: jax.Array, max_steps: int | None = None,
+                  reset: Any = None) -> EvalResult:
     """Play `n_episodes` missions of `tree` (ticked with `params`) in `env`, in parallel.
 
     `reward_fn(obs, next_obs, root)` is applied after each tick (`root`: the root's NodeTrace)
     and summed per mission; missions are capped at `max_steps` (default the env's time limit).
     For a trained tree pass `trainer.tree` and `trainer.greedy_params(params)`.
     """
-    evaluate = make_evaluator(tree, env, reward_fn, n_episodes, max_steps)
+    evaluate = make_evaluator(tree, env, reward_fn, n_episodes, max_steps, reset)
     reward, health, steps, terminated = jax.device_get(evaluate(params, key))
     return EvalResult(np.asarray(reward, np.float64), np.asarray(health, np.float64),
                       np.asarray(steps, np.int64), np.asarray(terminated, bool))
