@@ -152,6 +152,8 @@ def cmd_train(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     from train import experiments as ex
 
+    if args.name in ("exp2", "exp3"):
+        return cmd_experiment23(args, argv)
     budget = _budget(args, "full")
     out = Path(args.out) if args.out else Path("results") / args.name
     configs = args.only.split(",") if args.only else None
@@ -184,6 +186,31 @@ def _write_benchmarks_section(name: str, out: Path, rows: list[dict[str, Any]]) 
           + ordering_markdown(rows, ex.THESIS_MEAN_REWARD))
     report.write_section(name, md)
     print(f"wrote the {name} section of {report.BENCHMARKS_MD}")
+
+
+def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    """Experiments 2 and 3 (`train.experiments_exp23`)."""
+    from train import experiments_exp23 as ex23
+
+    budget = _budget(args, "full")
+    out = Path(args.out) if args.out else Path("results") / args.name
+    configs = args.only.split(",") if args.only else None
+    common = dict(budget=budget, configs=configs, seed=args.seed,
+                  progress=not args.no_progress, command=_command_line(argv))
+    if args.name == "exp2":
+        rows = ex23.run_exp2(out, checkpoint=args.checkpoint, **common)
+    else:
+        rows = ex23.run_exp3(out, **common)
+    print()
+    _print_table(rows)
+    print(ex23.claims_markdown(args.name, rows))
+    if args.write_benchmarks:
+        ex23.write_benchmarks_section(args.name, out)
+        print(f"wrote the {args.name} section of BENCHMARKS.md")
+    print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
+          "box_*.png, checkpoints/" + (", per_type.md/json, box_by_type_*.png)"
+                                       if args.name == "exp3" else ")"))
+    return 0
 
 
 def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
@@ -254,7 +281,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_train)
 
     p = sub.add_parser("experiment", help="run every configuration of an experiment")
-    p.add_argument("name", choices=("exp1",))
+    p.add_argument("name", choices=("exp1", "exp2", "exp3"))
+    p.add_argument("--checkpoint", default=None,
+                   help="exp2: the Experiment 1 'DQN 8 move stop' policy to reuse (trained "
+                        "first when not given)")
     p.add_argument("--out", default=None, help="results folder (results/<name>)")
     p.add_argument("--quick", action="store_true", help="the quick budget")
     p.add_argument("--only", default=None, help="comma-separated configuration names")

@@ -1,0 +1,112 @@
+"""Experiment 2: the Move-with-jump sub-tree, the control-flow trees' spaces (reuse needs
+Experiment 1's), the registry and claims; the whole runner on a tiny budget under --slow."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from _fight_obs import batch_obs
+
+import sims
+from jaxbt import compile as compile_tree
+from jaxbt.learning import action_space, observation_space
+from train import experiments as ex
+from train import experiments_exp23 as ex23
+from train import thesis_trees as tt
+from train import thesis_trees2 as t2
+
+
+def _tick(node, obs):
+    tree = compile_tree(node, obs=jax.tree.map(lambda x: x[0], obs),
+                        command=sims.commands.noop())
+    n = obs["enemy_close"].shape[0]
+    return jax.vmap(tree.tick, in_axes=(None, 0, 0, 0))(
+        None, jax.vmap(lambda _: tree.init())(jnp.arange(n)), obs,
+        jax.random.split(jax.random.key(0), n))
+
+
+def test_registry_is_table_4_plus_random():
+    assert [c.name for c in ex23.EXP2] == ["DQN", "DQN+turn", "DQN+reuse", "DQN+reuse+turn",
+                                           "Manual", "Random"]
+    assert ex23.configurations("exp2", ["dqn+reuse"])[0].kind == "reuse"
+    with pytest.raises(ex.ExperimentError, match="unknown configuration 'PPO'"):
+        ex23.configurations("exp2", ["PPO"])
+
+
+@pytest.mark.parametrize("direction", ["N", "E", "SW"])
+def test_move_with_jump_jumps_exactly_when_blocked(direction):
+    obs = batch_obs(jax.random.key(1), 256)
+    out = _tick(t2.move_with_jump(direction), obs)
+    i = tt.COMPASS.index(direction)
+    blocked = np.asarray(obs["blocked"])[:, i]
+    np.testing.assert_array_equal(np.asarray(out.command["jump"]), blocked)
+    f, s = {"N": (1, 0), "E": (0, 1), "SW": (-1, -1)}[direction]
+    assert (np.asarray(out.command["forward"]) == f).all()
+    assert (np.asarray(out.command["strafe"]) == s).all()
+    assert blocked.any() and (~blocked).any()
+
+
+def test_control_node_has_the_8_move_stop_spaces_so_its_policy_fits():
+    fight = tt.learning_tree("5 obs", "8 move stop").children[1]
+    for turn in (False, True):
+        control = t2.control_node(turn)
+        assert observation_space(control) == observation_space(fight)
+        assert action_space(control) == action_space(fight)
+        moves = [c.name for c in control.children[:8]]
+        assert moves == [f"Move with jump: {d}" for d in tt.COMPASS]
+        names = [c.name for c in control.children[8:]]
+        assert names[0] == "stop move" and names[2:] == ["start attack (1 tick)",
+                                                          "stop attack (1 tick)"]
+        assert names[1] == ("turn branch" if turn else "target enemy (1 tick)")
+
+
+def test_turn_branch_turns_until_targeted():
+    obs = batch_obs(jax.random.key(2), 256)
+    out = _tick(t2.turn_towards_enemy(stop_motion=True), obs)
+    targeted = np.asarray(obs["enemy_targeted"])
+    np.testing.assert_array_equal(np.asarray(out.command["turn_to_enemy"]), ~targeted)
+    from jaxbt import RUNNING, SUCCESS
+    np.testing.assert_array_equal(np.asarray(out.status), np.where(targeted, SUCCESS, RUNNING))
+
+
+def test_manual_tree_jumps_while_approaching_a_blocked_way():
+    obs = batch_obs(jax.random.key(3), 512)
+    obs["enemy_close"] = jnp.ones(512, bool)
+    obs["enemy_targeted"] = jnp.ones(512, bool)
+    out = _tick(t2.manual_tree2(), obs)
+    far = np.asarray(obs["enemy_distance"]) >= 3.5
+    blocked_n = np.asarray(obs["blocked"])[:, 0]
+    jump = np.asarray(out.command["jump"])
+    np.testing.assert_array_equal(jump[far], blocked_n[far])
+    assert (np.asarray(out.command["forward"])[far] == 1).all()
+
+
+def test_claims_compare_reuse_to_random_and_new_and_control_to_manual():
+    rows = [{"configuration": n, "reward": {"max": m, "min": m, "mean": m},
+             "health": {"max": 1, "min": 1, "mean": 1}, "steps": {"max": 1, "min": 1, "mean": 1},
+             "training_steps": 10 if n.startswith("DQN") else 0}
+            for n, m in (("DQN", 900.0), ("DQN+reuse", 800.0), ("Manual", 850.0),
+                         ("Random", -200.0))]
+    md = ex23.claims_markdown("exp2", rows)
+    assert "DQN+reuse: 800.0 against Random -200.0 and the newly trained DQN 900.0" in md
+    assert "DQN reaches Manual's mean reward (900.0 vs 850.0)" in md
+    assert "| DQN | 900.0 | 1 | 1912.3 |" in md
+
+
+@pytest.mark.slow
+def test_run_exp2_tiny_writes_a_valid_table(tmp_path):
+    rows = ex23.run_exp2(tmp_path, "tiny", progress=False)
+    table = json.loads((tmp_path / "table.json").read_text())
+    assert [r["configuration"] for r in table["rows"]] == [c.name for c in ex23.EXP2]
+    for r in table["rows"]:
+        for m in ("reward", "health", "steps"):
+            assert r[m]["min"] <= r[m]["mean"] <= r[m]["max"]
+    assert rows[2]["note"].startswith("policy of Experiment 1's 'DQN 8 move stop'")
+    assert (tmp_path / "exp1_source" / "checkpoints" / "dqn_8_move_stop.jbt").exists()
+    for f in ("table.md", "learning_curves.png", "box_reward.png", "episodes.json"):
+        assert (tmp_path / f).exists()
+    assert (tmp_path / "checkpoints" / "dqn__control.jbt").exists()

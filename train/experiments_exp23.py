@@ -1,0 +1,503 @@
+"""Experiments 2 and 3 (Sections 5 and 6, Tables 4 and 5) as runnable registries.
+
+    rows = run_exp2("results/exp2", budget="quick")
+    rows = run_exp3("results/exp3", budget="quick")
+
+Experiment 2 on `obstacle_arena` (Experiment 1's arena overrides): Figure 22's learning
+control-flow node trained (DQN) and with continuous turning (Figure 24, DQN+turn); Experiment
+1's "DQN 8 move stop" policy loaded unchanged into both (DQN+reuse, DQN+reuse+turn; trained
+here with Experiment 1's machinery when no checkpoint is given); Manual (Figure 21); Random.
+
+Experiment 3 on `mob_rotation`: 2 types (Figure 30), 3 types (Figure 31), No type info (Figure
+24, one policy), Observation (one policy observing the enemy type) and Combined (Figure 31 with
+the best skeleton and zombie policies of the others, by that type's mean health, frozen, and a
+creeper policy newly trained alone). Missions are drawn with type probabilities proportional to
+1 / (Manual's mean mission length of that type), so each type gets about the same number of
+ticks (`train.mob_worlds`); Combined's creeper node trains on creeper missions only. Every
+configuration is evaluated on `eval_episodes` missions of each type.
+
+The results folders are Experiment 1's (`train.experiment_report`), plus for Experiment 3
+`per_type.md`, `per_type.json` and `box_by_type_<metric>.png` (Figures 33-35).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from train import experiment_report as report
+from train import experiments as ex
+from train import thesis_trees as tt
+from train import thesis_trees2 as t2
+from train.evaluate import EvalResult, evaluate_tree
+from train.mob_worlds import TypedWorlds, inverse_length_weights, rotation_reset, rotation_types
+from train.policies import PolicyError, export_policy, import_policy, retrain_node
+from train.rewards import fight_reward
+from train.tree_env import SimWorlds
+from train.tree_learners import NodeLearner
+from train.tree_train import TreeLearningSetup, make_tree_trainer, train_tree
+
+THESIS_TABLE4 = {"DQN": 1912.35, "DQN+turn": 2010.85, "DQN+reuse": 1834.32,
+                 "DQN+reuse+turn": 1851.24, "Manual": 1630.4}
+"""Table 4's mean rewards."""
+
+THESIS_TABLE5 = {"2 types": (1375.72, 14.06), "3 types": (1539.1, 10.1),
+                 "No type info": (730.34, 5.1), "Observation": (1531.68, 12.37),
+                 "Combined": (1176.59, 17.38)}
+"""Table 5's (mean reward, mean health)."""
+
+REUSE_SOURCE = "DQN 8 move stop"
+"""The Experiment 1 configuration whose policy Experiment 2 reuses."""
+
+
+@dataclass(frozen=True)
+class TreeConfiguration:
+    """One row of Table 4 or 5: which tree, and how its learning nodes get their policies
+    (`kind`: "dqn" trained here, "reuse" loaded, "combined" assembled, "manual", "random")."""
+
+    name: str
+    kind: str
+    tree: str
+    observation: str = "5 obs"
+    actions: str = "control"
+
+    @property
+    def learned(self) -> bool:
+        return self.kind in ("dqn", "reuse", "combined")
+
+    @property
+    def slug(self) -> str:
+        return re.sub(r"[^a-z0-9]+", "_", self.name.lower()).strip("_")
+
+    def build(self):
+        return {
+            "control": lambda: t2.control_tree(turn=False),
+            "control turn": lambda: t2.control_tree(turn=True),
+            "manual": t2.manual_tree2,
+            "2 types": lambda: t2.type_tree(2),
+            "3 types": lambda: t2.type_tree(3),
+            "observation": lambda: t2.control_tree(turn=True, observe_type=True),
+        }[self.tree]()
+
+
+EXP2: tuple[TreeConfiguration, ...] = (
+    TreeConfiguration("DQN", "dqn", "control"),
+    TreeConfiguration("DQN+turn", "dqn", "control turn"),
+    TreeConfiguration("DQN+reuse", "reuse", "control"),
+    TreeConfiguration("DQN+reuse+turn", "reuse", "control turn"),
+    TreeConfiguration("Manual", "manual", "manual"),
+    TreeConfiguration("Random", "random", "control"),
+)
+"""Table 4's rows in the thesis's order, plus Random (the floor reuse must stay well above)."""
+
+EXP3: tuple[TreeConfiguration, ...] = (
+    TreeConfiguration("2 types", "dqn", "2 types"),
+    TreeConfiguration("3 types", "dqn", "3 types"),
+    TreeConfiguration("No type info", "dqn", "control turn"),
+    TreeConfiguration("Observation", "dqn", "observation", "5 obs + enemy type"),
+    TreeConfiguration("Combined", "combined", "3 types"),
+)
+"""Table 5's rows in the thesis's order."""
+
+REGISTRY = {"exp2": EXP2, "exp3": EXP3}
+
+
+def configurations(experiment: str, names: Sequence[str] | None = None
+                   ) -> tuple[TreeConfiguration, ...]:
+    if experiment not in REGISTRY:
+        raise ex.ExperimentError(f"unknown experiment {experiment!r}; known: {sorted(REGISTRY)}")
+    configs = REGISTRY[experiment]
+    if names is None:
+        return configs
+    by_name = {c.name.lower(): c for c in configs}
+    out = []
+    for n in names:
+        key = n.lower().replace("_", " ").strip()
+        if key not in by_name:
+            raise ex.ExperimentError(f"{experiment}: unknown configuration {n!r}; known: "
+                                     f"{[c.name for c in configs]}")
+        out.append(by_name[key])
+    return tuple(out)
+
+
+def node_names(config: TreeConfiguration) -> tuple[str, ...]:
+    if config.tree in ("2 types", "3 types"):
+        return t2.type_node_names(int(config.tree[0]))
+    return (t2.CONTROL_NODE,)
+
+
+def exp2_worlds() -> SimWorlds:
+    return SimWorlds("obstacle_arena", dict(ex.EXP1_OVERRIDES))
+
+
+def exp3_worlds(type_weights: Sequence[float] = ()) -> TypedWorlds:
+    return TypedWorlds("mob_rotation", dict(ex.EXP1_OVERRIDES),
+                       type_weights=tuple(type_weights))
+
+
+# ---------------------------------------------------------------- results
+
+
+@dataclass
+class TreeResult:
+    """One configuration's outcome (duck-types `experiments.ConfigurationResult` for the report);
+    `types` gives each evaluation mission's enemy type (Experiment 3)."""
+
+    config: TreeConfiguration
+    evaluation: EvalResult
+    training_steps: int = 0
+    train_seconds: float = 0.0
+    curve: dict[str, list[float]] = field(default_factory=dict)
+    params: Any = None
+    types: np.ndarray | None = None
+    note: str = ""
+
+    def per_type(self) -> dict[str, dict]:
+        if self.types is None:
+            return {}
+        out = {}
+        for t, name in enumerate(t2.ENEMY_TYPES):
+            sel = self.types == t
+            if sel.any():
+                out[name] = EvalResult(*(np.asarray(v)[sel] for v in self.evaluation)).summary()
+        return out
+
+    def row(self) -> dict[str, Any]:
+        row = {"configuration": self.config.name, "kind": self.config.kind,
+               "observation": None if self.config.kind == "manual" else self.config.observation,
+               "actions": None if self.config.kind == "manual" else self.config.actions,
+               **self.evaluation.summary(), "training_steps": int(self.training_steps),
+               "train_seconds": round(float(self.train_seconds), 1),
+               "kills": int(np.sum(self.evaluation.terminated & (self.evaluation.health > 0)))}
+        if self.types is not None:
+            row["per_type"] = self.per_type()
+        if self.note:
+            row["note"] = self.note
+        return row
+
+
+def _setup(tree, worlds, names: Sequence[str], budget: ex.Budget) -> TreeLearningSetup:
+    algorithm = ex.dqn_algorithm(budget)
+    return TreeLearningSetup(tree=tree, env=worlds,
+                             learners={n: NodeLearner(algorithm, reward=fight_reward)
+                                       for n in names},
+                             config=budget.tree_config("dqn"), mission_reward=fight_reward)
+
+
+def _evaluate(trainer_or_tree, params, worlds, n: int, key, typed: bool,
+              mode: str = "as_trained"):
+    """Evaluation (a trainer's nodes acting as `Budget.eval_mode` says); with `typed`, `n`
+    missions of each enemy type."""
+    if typed:
+        n_types = int(worlds.static.n_mob_types)
+        total = n * n_types
+        reset = rotation_reset(worlds)
+    else:
+        total, reset = n, None
+    if hasattr(trainer_or_tree, "greedy_params"):
+        res = evaluate_tree(trainer_or_tree.tree,
+                            ex.evaluation_params(trainer_or_tree, params, mode), worlds,
+                            fight_reward, total, key, reset=reset)
+    else:
+        res = evaluate_tree(trainer_or_tree, params, worlds, fight_reward, total, key,
+                            reset=reset)
+    return res, (rotation_types(total, n_types) if typed else None)
+
+
+def _save(out: Path | None, config: TreeConfiguration, trainer, params: Mapping[str, Any]
+          ) -> None:
+    if out is None:
+        return
+    ckpt = out / "checkpoints"
+    ckpt.mkdir(parents=True, exist_ok=True)
+    for name in params:
+        slug = re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
+        export_policy(ckpt / f"{config.slug}__{slug}.jbt", trainer, name, params[name],
+                      configuration=config.name)
+
+
+def _train(config: TreeConfiguration, worlds, budget: ex.Budget, key, out: Path | None,
+           progress: bool, typed: bool) -> tuple[TreeResult, Any]:
+    setup = _setup(config.build(), worlds, node_names(config), budget)
+    k_train, k_eval = jax.random.split(key)
+    start = time.perf_counter()
+    result = train_tree(setup, k_train, progress=progress,
+                        log_dir=None if out is None else out / "logs" / config.slug)
+    jax.block_until_ready(result.params)
+    seconds = time.perf_counter() - start
+    ev, types = _evaluate(result.trainer, result.params, worlds, budget.eval_episodes, k_eval,
+                          typed, budget.eval_mode)
+    _save(out, config, result.trainer, result.params)
+    return TreeResult(config, ev, int(result.state.env_steps), seconds,
+                      ex._curve(result.history), result.params, types), result.trainer
+
+
+def _fixed(config: TreeConfiguration, worlds, n: int, key, typed: bool) -> TreeResult:
+    tree = tt.compile_fight_tree(config.build(), worlds.params, worlds.static)
+    ev, types = _evaluate(tree, None, worlds, n, key, typed)
+    return TreeResult(config, ev, types=types)
+
+
+def _log(progress: bool):
+    def log(r: TreeResult) -> None:
+        if progress:
+            s = r.evaluation.summary()
+            print(f"{r.config.name:>16}: reward {s['reward']['mean']:9.1f}  health "
+                  f"{s['health']['mean']:5.1f}  steps {s['steps']['mean']:6.1f}  "
+                  f"({r.training_steps} training ticks, {r.train_seconds:.0f} s)", flush=True)
+    return log
+
+
+# ---------------------------------------------------------------- Experiment 2
+
+
+def reuse_checkpoint(out: Path, budget: ex.Budget, key, progress: bool) -> Path:
+    """Train Experiment 1's "DQN 8 move stop" with its own runner (its arena) into
+    `out/exp1_source/` and return the policy file."""
+    source = ex.configuration(REUSE_SOURCE)
+    ex.train_configuration(source, budget, key, ex.exp1_worlds(), out / "exp1_source", progress)
+    return out / "exp1_source" / "checkpoints" / f"{source.slug}.jbt"
+
+
+def run_exp2(out_dir: str | Path, budget: str | ex.Budget = "full",
+             configs: Sequence[str] | None = None, seed: int = 0,
+             checkpoint: str | Path | None = None, progress: bool = True,
+             command: str | None = None) -> list[dict[str, Any]]:
+    """Run Experiment 2 and write its results folder; returns the table rows."""
+    budget = ex.budget_of(budget)
+    chosen = configurations("exp2", configs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    worlds = exp2_worlds()
+    k_source, k_rows = jax.random.split(jax.random.key(seed))
+    if checkpoint is None and any(c.kind == "reuse" for c in chosen):
+        checkpoint = reuse_checkpoint(out, budget, k_source, progress)
+    log, results = _log(progress), []
+    for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
+        if config.kind == "dqn":
+            r, _ = _train(config, worlds, budget, k, out, progress, typed=False)
+        elif config.kind == "reuse":
+            trainer = make_tree_trainer(_setup(config.build(), worlds, (t2.CONTROL_NODE,),
+                                               budget))
+            params = {t2.CONTROL_NODE: import_policy(checkpoint, trainer, t2.CONTROL_NODE)}
+            ev, _ = _evaluate(trainer, params, worlds, budget.eval_episodes, k, False,
+                              budget.eval_mode)
+            r = TreeResult(config, ev, params=params,
+                           note=f"policy of Experiment 1's {REUSE_SOURCE!r}, not retrained")
+        else:
+            r = _fixed(config, worlds, budget.eval_episodes, k, typed=False)
+        log(r)
+        results.append(r)
+    meta = {"experiment": "exp2", "scenario": "obstacle_arena",
+            "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__, "seed": seed,
+            "reused_checkpoint": None if checkpoint is None else str(checkpoint),
+            "command": command}
+    report.write_results(out, results, meta)
+    return [r.row() for r in results]
+
+
+# ---------------------------------------------------------------- Experiment 3
+
+
+def mission_weights(n: int, key: jax.Array) -> tuple[tuple[float, ...], list[float]]:
+    """(type probabilities, Manual's mean mission length per type) for `TypedWorlds`."""
+    worlds = exp3_worlds()
+    tree = tt.compile_fight_tree(t2.manual_tree2(), worlds.params, worlds.static)
+    ev, types = _evaluate(tree, None, worlds, n, key, typed=True)
+    lengths = [float(np.mean(ev.steps[types == t])) for t in range(len(t2.ENEMY_TYPES))]
+    return inverse_length_weights(lengths), lengths
+
+
+def _best_policy(results: Sequence[TreeResult], enemy: str) -> tuple[str, str, Any]:
+    """(configuration, node, params) with the best mean health (then reward) on `enemy` among
+    the trained configurations whose node fits Figure 24's `*Control` (5 obs)."""
+    best, best_score = None, None
+    for r in results:
+        if r.config.kind != "dqn" or r.config.tree == "observation":
+            continue
+        s = r.per_type()[enemy]
+        score = (s["health"]["mean"], s["reward"]["mean"])
+        if best_score is None or score > best_score:
+            node = (t2.node_for_type(int(r.config.tree[0]), enemy)
+                    if r.config.tree in ("2 types", "3 types") else t2.CONTROL_NODE)
+            best, best_score = (r.config.name, node, r.params[node]), score
+    if best is None:
+        raise ex.ExperimentError("Combined needs at least one of 2 types, 3 types or No type "
+                                 "info run before it (the policies it picks from)")
+    return best
+
+
+def _combined(config: TreeConfiguration, done: Sequence[TreeResult], budget: ex.Budget, key,
+              out: Path | None, progress: bool) -> TreeResult:
+    picks = {e: _best_policy(done, e) for e in ("skeleton", "zombie")}
+    params = {t2.node_for_type(3, e): p for e, (_, _, p) in picks.items()}
+    creeper = t2.node_for_type(3, "creeper")
+    worlds = exp3_worlds((0.0, 0.0, 1.0))  # only the creeper node learns
+    setup = _setup(config.build(), worlds, t2.type_node_names(3), budget)
+    k_train, k_eval = jax.random.split(key)
+    start = time.perf_counter()
+    result = retrain_node(setup, creeper, params, k_train, progress=progress,
+                          log_dir=None if out is None else out / "logs" / config.slug)
+    jax.block_until_ready(result.params)
+    seconds = time.perf_counter() - start
+    ev, types = _evaluate(result.trainer, result.params, exp3_worlds(), budget.eval_episodes,
+                          k_eval, True, budget.eval_mode)
+    _save(out, config, result.trainer, result.params)
+    note = "; ".join(f"{e}: {c}'s {n!r}" for e, (c, n, _) in picks.items())
+    note += "; creeper: newly trained alone (others frozen), creeper missions only"
+    return TreeResult(config, ev, int(result.state.env_steps), seconds,
+                      ex._curve(result.history), result.params, types, note)
+
+
+def run_exp3(out_dir: str | Path, budget: str | ex.Budget = "full",
+             configs: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
+             command: str | None = None, steps_factor: int = 3,
+             sampling: str = "inverse length") -> list[dict[str, Any]]:
+    """Run Experiment 3 and write its results folder; returns the table rows. Each trained
+    configuration gets `steps_factor` x the budget's ticks (the thesis: 75 000 = 3 x 25 000);
+    `sampling` is "inverse length" (see the module docstring) or "rotation" (uniform types)."""
+    budget = ex.budget_of(budget)
+    chosen = configurations("exp3", configs)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    k_weights, k_rows = jax.random.split(jax.random.key(seed))
+    if sampling == "inverse length":
+        weights, lengths = mission_weights(budget.eval_episodes, k_weights)
+    elif sampling == "rotation":
+        weights, lengths = (1 / 3, 1 / 3, 1 / 3), None
+    else:
+        raise ex.ExperimentError(f"sampling must be 'inverse length' or 'rotation', got "
+                                 f"{sampling!r}")
+    worlds = exp3_worlds(weights)
+    long_budget = replace(budget, total_steps=budget.total_steps * steps_factor)
+    log, results = _log(progress), []
+    for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
+        if config.kind == "combined":
+            r = _combined(config, results, budget, k, out, progress)
+        else:
+            r, _ = _train(config, worlds, long_budget, k, out, progress, typed=True)
+        log(r)
+        results.append(r)
+    meta = {"experiment": "exp3", "scenario": "mob_rotation",
+            "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__,
+            "steps_factor": steps_factor, "sampling": sampling,
+            "type_weights": dict(zip(t2.ENEMY_TYPES, weights, strict=True)),
+            "manual_mission_length": None if lengths is None
+            else dict(zip(t2.ENEMY_TYPES, lengths, strict=True)),
+            "seed": seed, "command": command}
+    report.write_results(out, results, meta)
+    write_per_type(out, results)
+    return [r.row() for r in results]
+
+
+def per_type_markdown(results: Sequence[TreeResult]) -> str:
+    """Per enemy type: one Table 5-form table."""
+    parts = []
+    for enemy in t2.ENEMY_TYPES:
+        rows = [{"configuration": r.config.name, **r.per_type()[enemy],
+                 "training_steps": r.training_steps} for r in results if r.types is not None]
+        parts.append(report.table_markdown(rows, f"{enemy}: evaluation missions"))
+    return "\n".join(parts)
+
+
+def write_per_type(out: Path, results: Sequence[TreeResult]) -> dict[str, Path]:
+    """per_type.md, per_type.json and box_by_type_<metric>.png (Figures 33-35)."""
+    from train.plots import new_figure, save_figure
+
+    paths = {"per_type.md": out / "per_type.md", "per_type.json": out / "per_type.json"}
+    paths["per_type.md"].write_text(per_type_markdown(results))
+    paths["per_type.json"].write_text(json.dumps(
+        {r.config.name: r.per_type() for r in results}, indent=2) + "\n")
+    n_types = len(t2.ENEMY_TYPES)
+    for metric in report.METRICS:
+        figure, ax = new_figure(max(7.0, 1.2 * len(results) * n_types / 2), 4.5)
+        data, positions, labels = [], [], []
+        for i, r in enumerate(results):
+            for t in range(n_types):
+                data.append(np.asarray(getattr(r.evaluation, metric), np.float64)[r.types == t])
+                positions.append(i * (n_types + 1) + t)
+                labels.append(f"{r.config.name}\n{t2.ENEMY_TYPES[t]}")
+        ax.boxplot(data, positions=positions, showmeans=True)
+        ax.set_xticks(positions, labels, rotation=70, ha="right", fontsize=7)
+        ax.set_title(f"{metric} per enemy type")
+        ax.grid(axis="y", alpha=0.3)
+        paths[f"box_by_type_{metric}.png"] = save_figure(figure,
+                                                         out / f"box_by_type_{metric}.png")
+    return paths
+
+
+def claims_markdown(experiment: str, rows: Sequence[Mapping[str, Any]]) -> str:
+    """What issue 6 asks to show, checked on the rows (and the thesis's numbers beside ours)."""
+    by = {r["configuration"]: r for r in rows}
+    mean = {n: r["reward"]["mean"] for n, r in by.items()}
+    lines = []
+    if experiment == "exp2":
+        lines += [report.ordering_markdown(rows, THESIS_TABLE4)]
+        for n in ("DQN+reuse", "DQN+reuse+turn"):
+            new = n.replace("+reuse", "")
+            if n in mean and "Random" in mean and new in mean:
+                lines.append(f"- {n}: {mean[n]:.1f} against Random {mean['Random']:.1f} and the "
+                             f"newly trained {new} {mean[new]:.1f}.")
+        if "Manual" in mean:
+            for n in ("DQN", "DQN+turn"):
+                if n in mean:
+                    verdict = "reaches" if mean[n] >= mean["Manual"] else "does not reach"
+                    lines.append(f"- {n} {verdict} Manual's mean reward ({mean[n]:.1f} vs "
+                                 f"{mean['Manual']:.1f}).")
+    else:
+        lines += ["| Configuration | our reward | our health | thesis reward | thesis health |",
+                  "|---|---|---|---|---|"]
+        for n, r in by.items():
+            tr, th = THESIS_TABLE5.get(n, (float("nan"), float("nan")))
+            lines.append(f"| {n} | {r['reward']['mean']:.1f} | {r['health']['mean']:.2f} | "
+                         f"{tr:.1f} | {th:.2f} |")
+        if "Combined" in by:
+            h = by["Combined"]["health"]["mean"]
+            others = {n: r["health"]["mean"] for n, r in by.items() if n != "Combined"}
+            worse = [n for n, v in others.items() if v > h]
+            lines.append("")
+            lines.append(f"- Combined's mean health {h:.2f} is "
+                         + ("at least every other configuration's." if not worse else
+                            f"below {', '.join(worse)}'s.") + " " + by["Combined"].get("note", ""))
+    return "\n".join(lines) + "\n"
+
+
+def write_benchmarks_section(experiment: str, out: Path) -> str:
+    """Put the results folder's tables and claims into BENCHMARKS.md (section `experiment`)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "_report.py"
+    spec = importlib.util.spec_from_file_location("_report", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    meta = json.loads((Path(out) / "table.json").read_text())
+    rows = meta["rows"]
+    title = {"exp2": "Experiment 2 (Table 4)", "exp3": "Experiment 3 (Table 5)"}[experiment]
+    md = (f"## {title}, `{meta.get('command')}`\n\n"
+          f"Scenario `{meta.get('scenario')}` with overrides `{meta.get('overrides')}`; budget "
+          f"`{meta.get('budget')}`.\n\n" + report.table_markdown(rows) + "\n"
+          + claims_markdown(experiment, rows))
+    if experiment == "exp3":
+        md += (f"\nMission sampling: {meta.get('sampling')}, type weights "
+               f"{meta.get('type_weights')} (Manual's mean mission lengths "
+               f"{meta.get('manual_mission_length')}).\n\n"
+               + (Path(out) / "per_type.md").read_text())
+    bench.write_section(experiment, md)
+    return md
+
+
+__all__ = [
+    "EXP2", "EXP3", "THESIS_TABLE4", "THESIS_TABLE5", "claims_markdown",
+    "write_benchmarks_section", "REGISTRY", "REUSE_SOURCE", "PolicyError", "TreeConfiguration",
+    "TreeResult", "configurations", "exp2_worlds", "exp3_worlds", "mission_weights",
+    "node_names", "per_type_markdown", "reuse_checkpoint", "run_exp2", "run_exp3",
+    "write_per_type",
+]
