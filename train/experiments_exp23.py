@@ -261,10 +261,13 @@ def _log(progress: bool):
 
 def reuse_checkpoint(out: Path, budget: ex.Budget, key, progress: bool) -> Path:
     """Train Experiment 1's "DQN 8 move stop" with its own runner (its arena) into
-    `out/exp1_source/` and return the policy file."""
+    `out/exp1_source/` (unless there already) and return the policy file."""
     source = ex.configuration(REUSE_SOURCE)
+    path = out / "exp1_source" / "checkpoints" / f"{source.slug}.jbt"
+    if path.exists():  # an earlier run of this folder trained it already
+        return path
     ex.train_configuration(source, budget, key, ex.exp1_worlds(), out / "exp1_source", progress)
-    return out / "exp1_source" / "checkpoints" / f"{source.slug}.jbt"
+    return path
 
 
 def run_exp2(out_dir: str | Path, budget: str | ex.Budget = "full",
