@@ -272,14 +272,21 @@ def train_tree(
     progress: bool = True,
     resume: bool = False,
     checkpoint_every: int = 1,
+    stop_after: int | None = None,
 ) -> TreeTrainResult:
     """Train every non-frozen learning node of `setup` for `total_steps` world ticks (default
     the config's), with a progress bar, metrics (CSV/TensorBoard under `log_dir`), atomic
-    checkpoints under `checkpoint_dir` (`resume=True` continues one exactly) and a NaN guard."""
+    checkpoints under `checkpoint_dir` (`resume=True` continues one exactly) and a NaN guard.
+    `stop_after` stops after that many updates (a multiple of `updates_per_call`) of the run,
+    which a later call with `resume=True` finishes as if it had never stopped."""
     if total_steps is not None:
         setup = dataclasses.replace(setup, config=setup.config.replace(total_steps=total_steps))
     trainer = make_tree_trainer(setup)
-    state, history = run_training(trainer, key, trainer.num_updates, checkpoint_dir, log_dir,
+    updates = trainer.num_updates if stop_after is None else int(stop_after)
+    if not 1 <= updates <= trainer.num_updates:
+        raise ValueError(f"train_tree: stop_after={stop_after} must be in [1, "
+                         f"{trainer.num_updates}] (the run's updates)")
+    state, history = run_training(trainer, key, updates, checkpoint_dir, log_dir,
                                   progress, resume, checkpoint_every)
     return TreeTrainResult(state.params, state, history, trainer)
 

@@ -5,6 +5,7 @@ bit-identical, and one node's parameters move into another tree."""
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -14,6 +15,7 @@ from train.checkpoint import MetaMismatchError
 from train.dqn import DQNConfig
 from train.evaluate import evaluate_learned, evaluate_tree
 from train.ppo import PPOConfig
+from train.run import NonFiniteError
 from train.tree_learners import NodeLearner
 from train.tree_train import (
     TreeConfig,
@@ -126,3 +128,32 @@ def test_masked_action_never_chosen_in_training_rollouts(algorithm):
     assert chosen_allowed[valid].all()
     assert (~mask[valid][:, 0]).sum() > 100  # the mask was often active
     assert (action[valid] == 0).sum() > 50  # and left was still chosen where allowed
+
+
+def test_stopped_and_resumed_run_equals_uninterrupted(tmp_path):
+    setup = TreeLearningSetup(
+        tp.two_node_tree("A", "B"), WORLD,
+        {"A": NodeLearner(DQN, tp.hit_reward), "B": NodeLearner(PPO, tp.hit_reward)},
+        CONFIG.replace(total_steps=16 * 8 * 4, updates_per_call=2))
+    key = jax.random.key(9)
+    whole = train_tree(setup, key, progress=False)
+    first = train_tree(setup, key, checkpoint_dir=tmp_path, progress=False, stop_after=2)
+    assert len(first.history["update"]) == 2
+    rest = train_tree(setup, key, checkpoint_dir=tmp_path, progress=False, resume=True)
+    assert rest.history["update"].tolist() == [3.0, 4.0]
+    for a, b in zip(jax.tree.leaves(whole.state), jax.tree.leaves(rest.state), strict=True):
+        if jax.dtypes.issubdtype(a.dtype, jax.dtypes.prng_key):
+            a, b = jax.random.key_data(a), jax.random.key_data(b)
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(whole.history["tree/B/loss"][2:], rest.history["tree/B/loss"])
+
+
+def test_non_finite_loss_stops_training_naming_the_node(tmp_path):
+    def bad_reward(obs, next_obs, node):
+        return jnp.where(obs["t"] >= 3, jnp.nan, next_obs["hit"])
+
+    setup = TreeLearningSetup(tp.side_tree("S"), WORLD,
+                              {"S": NodeLearner(DQN.replace(learning_starts=0), bad_reward)},
+                              CONFIG.replace(total_steps=16 * 8 * 4, updates_per_call=2))
+    with pytest.raises(NonFiniteError, match="tree/S/"):
+        train_tree(setup, jax.random.key(0), checkpoint_dir=tmp_path, progress=False)
