@@ -110,3 +110,26 @@ def test_run_exp2_tiny_writes_a_valid_table(tmp_path):
     for f in ("table.md", "learning_curves.png", "box_reward.png", "episodes.json"):
         assert (tmp_path / f).exists()
     assert (tmp_path / "checkpoints" / "dqn__control.jbt").exists()
+
+
+def test_cli_routes_exp2_and_exp3_to_their_runners(monkeypatch, tmp_path, capsys):
+    from train import cli
+
+    calls = []
+
+    def fake(name):
+        def run(out, checkpoint=None, **kw):
+            calls.append((name, out, checkpoint, kw["budget"].total_steps, kw["configs"]))
+            row = {"configuration": "Manual", "training_steps": 0,
+                   **{m: {"max": 1.0, "min": 1.0, "mean": 1.0}
+                      for m in ("reward", "health", "steps")}}
+            return [row]
+        return run
+
+    monkeypatch.setattr(ex23, "run_exp2", fake("exp2"))
+    monkeypatch.setattr(ex23, "run_exp3", fake("exp3"))
+    assert cli.main(["experiment", "exp2", "--budget", "tiny", "--out", str(tmp_path),
+                     "--checkpoint", "p.jbt", "--only", "Manual"]) == 0
+    assert cli.main(["experiment", "exp3", "--steps", "8192", "--out", str(tmp_path)]) == 0
+    assert calls[0] == ("exp2", tmp_path, "p.jbt", 4096, ["Manual"])
+    assert calls[1][0] == "exp3" and calls[1][3] == 8192 and calls[1][4] is None
