@@ -23,11 +23,13 @@ def test_agent_and_mobs_never_enter_solid_blocks_under_random_play():
     moved = 0.0
     for t in range(0, T, 3):
         for b in range(B):
-            assert not overlaps_solid(grid[t, b], pos[t, b], const.AGENT_HALF_WIDTH,
-                                      const.AGENT_HEIGHT), (t, b, pos[t, b])
+            assert not overlaps_solid(
+                grid[t, b], pos[t, b], const.AGENT_HALF_WIDTH, const.AGENT_HEIGHT
+            ), (t, b, pos[t, b])
             if alive[t, b, 0]:
-                assert not overlaps_solid(grid[t, b], mob_pos[t, b, 0], const.MOB_HALF_WIDTH,
-                                          const.MOB_HEIGHT[0]), (t, b)
+                assert not overlaps_solid(
+                    grid[t, b], mob_pos[t, b, 0], const.MOB_HALF_WIDTH, const.MOB_HEIGHT[0]
+                ), (t, b)
     moved = np.abs(pos[-1] - pos[0]).sum()
     assert moved > 1.0  # the agents did move
     health = np.asarray(traj.agent.health)
@@ -64,8 +66,13 @@ def test_move_box_agrees_with_reference_on_free_moves():
         if overlaps_solid(grid, pos, 0.3, 1.8):
             continue
         delta = rng.uniform(-0.4, 0.4, 3)
-        got, hit = MOVE(jnp.asarray(grid), jnp.asarray(pos, jnp.float32), jnp.asarray(delta,
-                        jnp.float32), 0.3, jnp.float32(1.8))
+        got, hit = MOVE(
+            jnp.asarray(grid),
+            jnp.asarray(pos, jnp.float32),
+            jnp.asarray(delta, jnp.float32),
+            0.3,
+            jnp.float32(1.8),
+        )
         got = np.asarray(got)
         assert not overlaps_solid(grid, got, 0.3, 1.8)
         ref, blocked_axis = _reference_move(grid, pos, delta, 0.3, 1.8)
@@ -108,8 +115,9 @@ def test_walk_and_sneak_speeds_match_minecraft():
     crept, _ = _run(world, params, slow, 10)
     np.testing.assert_allclose(start[0] - float(crept.agent.pos[0]), 10 * 1.31 / 20, rtol=1e-4)
     diag, _ = _run(world, params, commands.move("NE"), 10)
-    np.testing.assert_allclose(np.linalg.norm(np.asarray(diag.agent.pos - start)[[0, 2]]),
-                               10 * 4.317 / 20, rtol=1e-4)
+    np.testing.assert_allclose(
+        np.linalg.norm(np.asarray(diag.agent.pos - start)[[0, 2]]), 10 * 4.317 / 20, rtol=1e-4
+    )
 
 
 def test_jump_reaches_about_one_and_a_quarter_blocks_and_lands():
@@ -126,8 +134,10 @@ def test_jump_reaches_about_one_and_a_quarter_blocks_and_lands():
 def test_pen_rim_needs_a_jump():
     params, static = scenario("obstacle_arena", time_limit=10**6, ends_on_enemy_death=False)
     world = sims.reset(jax.random.key(2), params, static)
-    world = world.replace(mobs=world.mobs.replace(alive=jnp.zeros_like(world.mobs.alive)),
-                          agent=world.agent.replace(yaw=jnp.float32(0.0)))
+    world = world.replace(
+        mobs=world.mobs.replace(alive=jnp.zeros_like(world.mobs.alive)),
+        agent=world.agent.replace(yaw=jnp.float32(0.0)),
+    )
     start = np.asarray(world.agent.pos)
     walked, _ = _run(world, params, commands.move_forward(), 30)
     assert float(walked.agent.pos[2]) - start[2] < 1.5  # stopped by the rim

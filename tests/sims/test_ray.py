@@ -21,7 +21,9 @@ def _world(seed):
     return grid, origins, dirs
 
 
-CAST = jax.jit(jax.vmap(lambda g, o, d: cast(g, o, d, REACH, const.RAY_STEPS), in_axes=(None, 0, 0)))
+CAST = jax.jit(
+    jax.vmap(lambda g, o, d: cast(g, o, d, REACH, const.RAY_STEPS), in_axes=(None, 0, 0))
+)
 
 
 def _reference(grid, origin, direction):
