@@ -421,16 +421,18 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
             "overrides": dict(EXP1_OVERRIDES if overrides is None else overrides),
             "budget": budget.__dict__, "seed": seed, "command": command}
 
-    def log(r: ConfigurationResult) -> None:
-        if progress:
-            s = r.evaluation.summary()
-            print(f"{r.config.name:>22}: reward {s['reward']['mean']:9.1f}  health "
-                  f"{s['health']['mean']:5.1f}  steps {s['steps']['mean']:6.1f}  "
-                  f"({r.training_steps} training ticks, {r.train_seconds:.0f} s)", flush=True)
+    done: list[ConfigurationResult] = []
+
+    def record(r: ConfigurationResult) -> None:
+        done.append(r)
+        report.write_results(out, done, meta)  # after every row, so a cut run keeps its rows
+        s = r.evaluation.summary()
+        print(f"{r.config.name:>22}: reward {s['reward']['mean']:9.1f}  health "
+              f"{s['health']['mean']:5.1f}  steps {s['steps']['mean']:6.1f}  "
+              f"({r.training_steps} training ticks, {r.train_seconds:.0f} s)", flush=True)
 
     results = run_configurations(chosen, budget, jax.random.key(seed), worlds, out, progress,
-                                 log)
-    report.write_results(out, results, meta)
+                                 record)
     return [r.row() for r in results]
 
 
