@@ -224,8 +224,9 @@ def _save(out: Path | None, config: TreeConfiguration, trainer, params: Mapping[
                       configuration=config.name)
 
 
-def _train(config: TreeConfiguration, worlds, budget: ex.Budget, key, out: Path | None,
-           progress: bool, typed: bool) -> tuple[TreeResult, Any]:
+def train_row(config: TreeConfiguration, worlds, budget: ex.Budget, key, out: Path | None,
+              progress: bool, typed: bool) -> tuple[TreeResult, Any]:
+    """Train a configuration's learning nodes, evaluate them, save their policies."""
     setup = _setup(config.build(), worlds, node_names(config), budget)
     k_train, k_eval = jax.random.split(key)
     start = time.perf_counter()
@@ -240,7 +241,8 @@ def _train(config: TreeConfiguration, worlds, budget: ex.Budget, key, out: Path 
                       ex._curve(result.history), result.params, types), result.trainer
 
 
-def _fixed(config: TreeConfiguration, worlds, n: int, key, typed: bool) -> TreeResult:
+def fixed_row(config: TreeConfiguration, worlds, n: int, key, typed: bool) -> TreeResult:
+    """Evaluate Manual (Figure 21) or Random (uniform `*Control`)."""
     tree = tt.compile_fight_tree(config.build(), worlds.params, worlds.static)
     ev, types = _evaluate(tree, None, worlds, n, key, typed)
     return TreeResult(config, ev, types=types)
@@ -286,7 +288,7 @@ def run_exp2(out_dir: str | Path, budget: str | ex.Budget = "full",
     log, results = _log(progress), []
     for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
         if config.kind == "dqn":
-            r, _ = _train(config, worlds, budget, k, out, progress, typed=False)
+            r, _ = train_row(config, worlds, budget, k, out, progress, typed=False)
         elif config.kind == "reuse":
             trainer = make_tree_trainer(_setup(config.build(), worlds, (t2.CONTROL_NODE,),
                                                budget))
@@ -296,14 +298,10 @@ def run_exp2(out_dir: str | Path, budget: str | ex.Budget = "full",
             r = TreeResult(config, ev, params=params,
                            note=f"policy of Experiment 1's {REUSE_SOURCE!r}, not retrained")
         else:
-            r = _fixed(config, worlds, budget.eval_episodes, k, typed=False)
+            r = fixed_row(config, worlds, budget.eval_episodes, k, typed=False)
         log(r)
         results.append(r)
-    meta = {"experiment": "exp2", "scenario": "obstacle_arena",
-            "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__, "seed": seed,
-            "reused_checkpoint": None if checkpoint is None else str(checkpoint),
-            "command": command}
-    report.write_results(out, results, meta)
+    report.write_results(out, results, exp2_meta(budget, seed, checkpoint, command))
     return [r.row() for r in results]
 
 
@@ -338,8 +336,10 @@ def _best_policy(results: Sequence[TreeResult], enemy: str) -> tuple[str, str, A
     return best
 
 
-def _combined(config: TreeConfiguration, done: Sequence[TreeResult], budget: ex.Budget, key,
-              out: Path | None, progress: bool) -> TreeResult:
+def combined_row(config: TreeConfiguration, done: Sequence[TreeResult], budget: ex.Budget,
+                 key, out: Path | None, progress: bool) -> TreeResult:
+    """Combined: the best skeleton and zombie policies of `done`, frozen, and a creeper policy
+    trained alone on creeper missions."""
     picks = {e: _best_policy(done, e) for e in ("skeleton", "zombie")}
     params = {t2.node_for_type(3, e): p for e, (_, _, p) in picks.items()}
     creeper = t2.node_for_type(3, "creeper")
@@ -384,21 +384,35 @@ def run_exp3(out_dir: str | Path, budget: str | ex.Budget = "full",
     log, results = _log(progress), []
     for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
         if config.kind == "combined":
-            r = _combined(config, results, budget, k, out, progress)
+            r = combined_row(config, results, budget, k, out, progress)
         else:
-            r, _ = _train(config, worlds, long_budget, k, out, progress, typed=True)
+            r, _ = train_row(config, worlds, long_budget, k, out, progress, typed=True)
         log(r)
         results.append(r)
-    meta = {"experiment": "exp3", "scenario": "mob_rotation",
+    report.write_results(out, results, exp3_meta(budget, seed, command, steps_factor, sampling,
+                                                 weights, lengths))
+    write_per_type(out, results)
+    return [r.row() for r in results]
+
+
+def exp2_meta(budget: ex.Budget, seed: int, checkpoint: Any, command: str | None) -> dict:
+    """table.json's header for Experiment 2."""
+    return {"experiment": "exp2", "scenario": "obstacle_arena",
+            "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__, "seed": seed,
+            "reused_checkpoint": None if checkpoint is None else str(checkpoint),
+            "command": command}
+
+
+def exp3_meta(budget: ex.Budget, seed: int, command: str | None, steps_factor: int,
+              sampling: str, weights: Sequence[float], lengths: Sequence[float] | None) -> dict:
+    """table.json's header for Experiment 3."""
+    return {"experiment": "exp3", "scenario": "mob_rotation",
             "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__,
             "steps_factor": steps_factor, "sampling": sampling,
             "type_weights": dict(zip(t2.ENEMY_TYPES, weights, strict=True)),
             "manual_mission_length": None if lengths is None
             else dict(zip(t2.ENEMY_TYPES, lengths, strict=True)),
             "seed": seed, "command": command}
-    report.write_results(out, results, meta)
-    write_per_type(out, results)
-    return [r.row() for r in results]
 
 
 def per_type_markdown(results: Sequence[TreeResult]) -> str:
@@ -498,7 +512,8 @@ def write_benchmarks_section(experiment: str, out: Path) -> str:
 
 
 __all__ = [
-    "EXP2", "EXP3", "THESIS_TABLE4", "THESIS_TABLE5", "claims_markdown",
+    "EXP2", "EXP3", "THESIS_TABLE4", "combined_row", "fixed_row", "train_row", "exp2_meta",
+    "exp3_meta", "THESIS_TABLE5", "claims_markdown",
     "write_benchmarks_section", "REGISTRY", "REUSE_SOURCE", "PolicyError", "TreeConfiguration",
     "TreeResult", "configurations", "exp2_worlds", "exp3_worlds", "mission_weights",
     "node_names", "per_type_markdown", "reuse_checkpoint", "run_exp2", "run_exp3",
