@@ -174,9 +174,9 @@ def ppo_flops_per_sample_step(widths=(64, 64), obs=4, actions=2) -> float:
 
 
 def dqn_flops_per_grad_step(batch: int, widths=(256, 256), obs=4, actions=2, double=False):
-    """Online forward+backward on obs (3 passes), target forward on next obs (1), online forward
-    on next obs (1, which our loss computes whether or not double Q needs it)."""
-    passes = 3 + 1 + 1
+    """Online forward+backward on obs (3 passes), target forward on next obs (1), and for double
+    Q an online forward on next obs (1, no gradient)."""
+    passes = 3 + 1 + int(double)
     return passes * 2 * batch * mlp_macs([obs, *widths, actions])
 
 
@@ -247,7 +247,7 @@ def ours_to_target(make_train, config, eval_every_updates: int) -> Result:
     evaluate = trainer.evaluate
     start = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.key(0))
-    update = jax.jit(trainer.update)
+    update = jax.jit(trainer.update, donate_argnums=0)
     paused, res = 0.0, Result()
     for chunk in range(trainer.num_updates // eval_every_updates):
         state, _ = update(state)
@@ -556,7 +556,8 @@ def markdown(
     if dq.get("xla_mflop_per_grad_step"):
         lines.append(
             f"\nDQN FLOP model: {dq['model_mflop_per_grad_step']:.1f} MFLOP per gradient "
-            f"step (5 MLP passes of 64 samples); XLA counts "
+            f"step (4 MLP passes of 64 samples: forward+backward on obs, target on next obs); "
+            f"XLA counts "
             f"{dq['xla_mflop_per_grad_step']:.1f}."
         )
     if notes:
@@ -631,7 +632,8 @@ def main() -> None:
     if quick:
         notes.append("--quick: DQN's and the peers' time to 475 not run (null).")
     else:
-        best["dqn"] = ours_to_target(dqn.make_train, dqn.DQNConfig.cartpole(), 250)
+        dqn_best = dqn.DQNConfig.cartpole()
+        best["dqn"] = ours_to_target(dqn.make_train, dqn_best, dqn_best.updates_per_call)
         for lib in libs:
             log(f"(b) {lib}")
             best[f"{lib}_ppo"] = peer_to_target(lib, "ppo", budgets["peer_ppo"], 4096)

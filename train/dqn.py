@@ -178,6 +178,33 @@ def policy_step(
     return jnp.where(explore, random, greedy), {"q": q}
 
 
+def dqn_targets(
+    params: Any,
+    target_params: Any,
+    network: nn.Module,
+    spec: ActionSpec,
+    config: DQNConfig,
+    batch: Transition,
+) -> jax.Array:
+    """TD targets (batch, sub-actions), no gradient: the target net on next_obs, and for double Q
+    the online net on next_obs to pick a* (a forward pass only, outside the differentiated loss)."""
+    next_obs = jax.lax.stop_gradient(batch.next_obs)
+    next_target = networks.apply_mask(network.apply(target_params, next_obs), batch.next_mask)
+    next_online = None
+    if config.double_q:
+        next_online = networks.apply_mask(
+            network.apply(jax.lax.stop_gradient(params), next_obs), batch.next_mask
+        )
+    targets = [
+        losses.q_learning_target(
+            batch.reward, batch.terminated, next_target[:, lo:hi],
+            None if next_online is None else next_online[:, lo:hi], config.gamma,
+        )
+        for lo, hi in networks._slices(spec.nvec)
+    ]
+    return jax.lax.stop_gradient(jnp.stack(targets, axis=-1))
+
+
 def dqn_loss(
     params: Any,
     target_params: Any,
@@ -186,26 +213,16 @@ def dqn_loss(
     config: DQNConfig,
     batch: Transition,
     weights: jax.Array | None = None,
+    target: jax.Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Mean Huber TD error over the batch and sub-actions (MultiDiscrete: one target per branch).
 
-    One online forward pass covers obs and next_obs (the latter only picks a* for double Q).
+    The online net runs forward and backward on obs only; `target` (from `dqn_targets`, computed
+    when None) holds the no-gradient passes on next_obs.
     """
-    b = batch.obs.shape[0]
-    q_both = network.apply(params, jnp.concatenate([batch.obs, batch.next_obs]))
-    q, next_online = q_both[:b], jax.lax.stop_gradient(q_both[b:])
-    next_target = network.apply(target_params, batch.next_obs)
-    next_target = networks.apply_mask(next_target, batch.next_mask)
-    next_online = networks.apply_mask(next_online, batch.next_mask)
-    targets = []
-    for lo, hi in networks._slices(spec.nvec):
-        targets.append(
-            losses.q_learning_target(
-                batch.reward, batch.terminated, next_target[:, lo:hi],
-                next_online[:, lo:hi] if config.double_q else None, config.gamma,
-            )
-        )
-    target = jax.lax.stop_gradient(jnp.stack(targets, axis=-1))
+    if target is None:
+        target = dqn_targets(params, target_params, network, spec, config, batch)
+    q = network.apply(params, batch.obs)
     q_taken = networks.select_q(spec, q, batch.action)
     td = q_taken - target
     per_sample = losses.huber(td, config.huber_delta).mean(axis=-1)
@@ -225,8 +242,9 @@ def update_from_batch(
     weights: jax.Array | None = None,
 ) -> tuple[Any, Any, dict[str, jax.Array]]:
     """One optimiser step on a sampled batch of transitions (leading axis = batch)."""
+    target = dqn_targets(params, target_params, network, spec, config, batch)
     grads, metrics = jax.grad(dqn_loss, has_aux=True)(
-        params, target_params, network, spec, config, batch, weights
+        params, target_params, network, spec, config, batch, weights, target
     )
     updates, opt_state = tx.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state, metrics
@@ -346,6 +364,7 @@ def make_train(config: DQNConfig, env: FunctionalEnv, env_params: Any = None) ->
 
 
 __all__ = [
-    "DQNConfig", "ReplayBuffer", "dqn_loss", "epsilon_at", "make_train", "policy_step",
+    "DQNConfig", "ReplayBuffer", "dqn_loss", "dqn_targets", "epsilon_at", "make_train",
+    "policy_step",
     "update_from_batch", "update_target",
 ]

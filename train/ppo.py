@@ -198,14 +198,18 @@ def update_from_rollout(
     opt_state: Any,
     rollout: Rollout,
     key: jax.Array,
+    contiguous: bool = False,
 ) -> tuple[Any, Any, dict[str, jax.Array]]:
     """GAE, then `update_epochs` epochs of `num_minibatches` shuffled minibatches.
 
-    Values of the next observations come from the current critic (one forward pass), so the
-    rollout only needs what the behaviour policy produced. Metrics are minibatch means.
+    Values of the next observations come from the current critic, so the rollout only needs what
+    the behaviour policy produced. `contiguous=True` promises that next_obs[t] is obs[t + 1]
+    unless step t ended, and that `params` are the behaviour policy's: then the critic runs only
+    on the last step's next_obs (and on all of them only when an episode was truncated).
+    Metrics are minibatch means.
     """
     tr = rollout.transition
-    next_values = network.apply(params, tr.next_obs, method=networks.ActorCritic.value)
+    next_values = _next_values(network, params, rollout, contiguous)
     advantages, returns = gae(
         tr.reward, rollout.value, next_values, tr.terminated, tr.truncated,
         config.gamma, config.gae_lambda,
@@ -238,6 +242,22 @@ def update_from_rollout(
         epoch, (params, opt_state), jax.random.split(key, config.update_epochs)
     )
     return params, opt_state, jax.tree.map(jnp.mean, metrics)
+
+
+def _next_values(network: nn.Module, params: Any, rollout: Rollout, contiguous: bool) -> jax.Array:
+    tr = rollout.transition
+
+    def critic(obs):
+        return network.apply(params, obs, method=networks.ActorCritic.value)
+
+    if not contiguous:
+        return critic(tr.next_obs)
+    shifted = jnp.concatenate([rollout.value[1:], critic(tr.next_obs[-1])[None]])
+    return jax.lax.cond(
+        tr.truncated[:-1].any(),
+        lambda: jnp.where(tr.truncated, critic(tr.next_obs), shifted),
+        lambda: shifted,
+    )
 
 
 def make_train(config: PPOConfig, env: FunctionalEnv, env_params: Any = None) -> Trainer:
@@ -273,7 +293,7 @@ def make_train(config: PPOConfig, env: FunctionalEnv, env_params: Any = None) ->
         )
         params, opt_state, metrics = update_from_rollout(
             network, spec, config, tx, state.params, state.opt_state,
-            Rollout(transition, logp, value), update_key,
+            Rollout(transition, logp, value), update_key, contiguous=True,
         )
         state = state.replace(
             params=params, opt_state=opt_state, env=batch, key=key,

@@ -5,6 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from train import ppo
+from train.envs import EnvBatch, make_gymnax
 from train.returns import gae
 
 F, T = False, True
@@ -66,3 +68,33 @@ def test_matches_loop_reference_on_random_batches(seed):
     want = _reference(r, v, nv, term.astype(np.float32), trunc.astype(np.float32), 0.97, 0.9)
     np.testing.assert_allclose(adv, want, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(ret, want + v, rtol=1e-5, atol=1e-5)
+
+
+
+@pytest.mark.parametrize("max_steps", [500, 7])
+def test_contiguous_next_values_equal_the_full_critic_pass(max_steps):
+    # A real CartPole rollout: next_obs[t] == obs[t + 1] except where an episode ended. The
+    # shortcut (rollout values shifted by one, critic on the last and truncated next_obs) must
+    # give the full critic pass's values wherever GAE reads them (all but terminated steps).
+    env, env_params = make_gymnax("CartPole-v1")
+    env_params = env_params.replace(max_steps_in_episode=max_steps)
+    config = ppo.PPOConfig(num_envs=3, n_steps=20, total_timesteps=60)
+    trainer = ppo.make_train(config, env, env_params)
+    state = trainer.init(jax.random.key(0))
+    envs = EnvBatch(env, config.num_envs, env_params)
+    network = trainer.network
+
+    def step(batch, key):
+        action, extras = ppo.policy_step(network, envs.action_spec, state.params, batch.obs,
+                                         batch.mask, key)
+        batch, tr, _ = envs.step(jax.random.fold_in(key, 1), batch, action)
+        return batch, (tr, extras["log_prob"], extras["value"])
+
+    _, (tr, logp, value) = jax.lax.scan(step, state.env, jax.random.split(jax.random.key(1), 20))
+    assert bool(tr.truncated.any()) == (max_steps < 20)
+    rollout = ppo.Rollout(tr, logp, value)
+    full = ppo._next_values(network, state.params, rollout, contiguous=False)
+    fast = ppo._next_values(network, state.params, rollout, contiguous=True)
+    used = ~np.asarray(tr.terminated)
+    np.testing.assert_allclose(np.asarray(fast)[used], np.asarray(full)[used], rtol=1e-5,
+                               atol=1e-6)

@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from train import losses, networks
 from train.dqn import DQNConfig, dqn_loss
@@ -93,3 +94,34 @@ def test_dqn_loss_matches_direct_computation():
         td = q[i, batch.action[i]] - y
         want.append(0.5 * td**2 if abs(td) <= 1 else abs(td) - 0.5)
     np.testing.assert_allclose(loss, np.mean(want), rtol=1e-5)
+
+
+@pytest.mark.parametrize("double_q", [True, False])
+def test_dqn_gradient_treats_the_target_as_a_constant(double_q):
+    # The gradient must come only from Q(obs, a): equal to the gradient of the Huber loss against
+    # targets computed by hand (plain DQN: max of the target net; double Q: the online argmax).
+    spec = ActionSpec(nvec=(3,), scalar=True)
+    config = DQNConfig(double_q=double_q, dueling=False, gamma=0.9, widths=(8,))
+    net = networks.QNetwork(nvec=spec.nvec, widths=config.widths, dueling=False)
+    k1, k2, k3 = jax.random.split(jax.random.key(1), 3)
+    params, target_params = net.init(k1, jnp.zeros((2,))), net.init(k2, jnp.zeros((2,)))
+    b = 5
+    obs = jax.random.normal(k3, (b, 2))
+    mask = jnp.ones((b, 3), bool)
+    batch = Transition(
+        obs=obs, action=jnp.arange(b) % 3, reward=jnp.ones(b), terminated=jnp.arange(b) == 2,
+        truncated=jnp.zeros(b, bool), next_obs=obs * 2.0 + 1.0, mask=mask, next_mask=mask,
+    )
+    qt = np.asarray(net.apply(target_params, batch.next_obs))
+    qo = np.asarray(net.apply(params, batch.next_obs))
+    best = qt[np.arange(b), qo.argmax(1)] if double_q else qt.max(1)
+    y = jnp.asarray(1.0 + 0.9 * (1 - np.asarray(batch.terminated)) * best)
+
+    def by_hand(p):
+        q = net.apply(p, obs)[jnp.arange(b), batch.action]
+        return losses.huber(q - y).mean()
+
+    got = jax.grad(lambda p: dqn_loss(p, target_params, net, spec, config, batch)[0])(params)
+    want = jax.grad(by_hand)(params)
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-5, atol=1e-7)
