@@ -487,8 +487,9 @@ def claims_markdown(experiment: str, rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_benchmarks_section(experiment: str, out: Path) -> str:
-    """Put the results folder's tables and claims into BENCHMARKS.md (section `experiment`)."""
+def write_benchmarks_section(experiment: str, out: Path, note: str = "") -> str:
+    """Put the results folder's tables and claims (and `note`) into BENCHMARKS.md (section
+    `experiment`)."""
     import importlib.util
 
     path = Path(__file__).resolve().parent.parent / "benchmarks" / "_report.py"
@@ -507,6 +508,8 @@ def write_benchmarks_section(experiment: str, out: Path) -> str:
                f"{meta.get('type_weights')} (Manual's mean mission lengths "
                f"{meta.get('manual_mission_length')}).\n\n"
                + (Path(out) / "per_type.md").read_text())
+    if note:
+        md += "\n" + note.strip() + "\n"
     bench.write_section(experiment, md)
     return md
 
