@@ -48,17 +48,23 @@ def manual_mean(worlds: Any, key: Any) -> float:
 
 
 def mlp_policy():
-    """A greedy policy over a plain ReLU MLP given as [(W, b), ...] in `params` (SB3's q_net)."""
+    """Epsilon-greedy over a plain ReLU MLP: `params` = ([(W, b), ...], epsilon) (SB3's q_net at
+    its final exploration rate, as SB3's `predict` acts by default and as jaxbt's rows are
+    evaluated)."""
+    import jax
     import jax.numpy as jnp
 
     def policy(params, obs, mask, key):
-        del key
+        weights, eps = params
         x = obs
-        for i, (w, b) in enumerate(params):
+        for i, (w, b) in enumerate(weights):
             x = x @ w + b
-            if i < len(params) - 1:
+            if i < len(weights) - 1:
                 x = jnp.maximum(x, 0.0)
-        return jnp.argmax(jnp.where(mask, x, -jnp.inf)).astype(jnp.int32), {}
+        greedy = jnp.argmax(jnp.where(mask, x, -jnp.inf)).astype(jnp.int32)
+        k_explore, k_pick = jax.random.split(key)
+        uniform = jax.random.categorical(k_pick, jnp.where(mask, 0.0, -jnp.inf)).astype(jnp.int32)
+        return jnp.where(jax.random.uniform(k_explore) < eps, uniform, greedy), {}
 
     return policy
 
@@ -141,7 +147,8 @@ def run_sb3(worlds: Any, total_steps: int, check_every: int, manual: float, seed
         layers = [m for m in model.q_net.q_net if isinstance(m, torch.nn.Linear)]
         weights = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
                    for m in layers]
-        reward, *_ = evaluate({tt.FIGHT_NODE: weights}, jax.random.key(seed + 7))
+        eps = float(model.exploration_final_eps)
+        reward, *_ = evaluate({tt.FIGHT_NODE: (weights, eps)}, jax.random.key(seed + 7))
         return float(np.mean(np.asarray(reward)))
 
     env.reset(seed=seed)
@@ -182,7 +189,8 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, eval_calls: int, m
     state = jax.jit(trainer.init)(jax.random.key(seed))
     update = jax.jit(trainer.update).lower(state).compile()
     evaluate = make_evaluator(trainer.tree, worlds, fight_reward, EVAL_EPISODES)
-    jax.block_until_ready(evaluate(trainer.greedy_params(state.params), jax.random.key(1)))
+    jax.block_until_ready(evaluate(ex.evaluation_params(trainer, state.params),
+                                   jax.random.key(1)))
     compile_s = time.perf_counter() - start
     calls = trainer.num_updates // trainer.config.updates_per_call
     per_call = trainer.config.steps_per_update * trainer.config.updates_per_call
@@ -195,7 +203,8 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, eval_calls: int, m
         jax.block_until_ready(state.env_steps)
         train_s += time.perf_counter() - start
         if (i + 1) % eval_calls == 0 or i + 1 == calls:
-            reward, *_ = evaluate(trainer.greedy_params(state.params), jax.random.key(seed + 7))
+            reward, *_ = evaluate(ex.evaluation_params(trainer, state.params),
+                                  jax.random.key(seed + 7))
             score = float(np.mean(np.asarray(reward)))
             best = max(best, score)
             log(f"jaxbt {num_worlds} worlds: {(i + 1) * per_call} ticks, {train_s:.1f} s: eval "
