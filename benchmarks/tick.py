@@ -544,7 +544,7 @@ def main(argv=None) -> None:
     table = bench_figure13(batches, args.quick)
     gen_batch = 256 if args.quick else 1024
     generated = bench_generated((10, 100, 1000) if args.quick else (10, 30, 100, 300, 1000),
-                                args.quick, gen_batch, 15.0 if args.quick else 600.0)
+                                args.quick, gen_batch, 180.0 if args.quick else 600.0)
     r = table[batch]
     ratios = {"vs_py_trees": r["jaxbt"] / r["py_trees"], "vs_numpy": r["jaxbt"] / r["numpy"],
               "vs_fused_jax": r["jaxbt"] / r["fused_jax"],

@@ -65,6 +65,9 @@ from jaxbt.nodes import (
     Timeout,
 )
 from jaxbt.status import FAILURE, RUNNING, STATUS_DTYPE, SUCCESS
+from jaxbt.table import TABLE_MIN_NODES, TablePlan, UnsupportedError
+from jaxbt.table import plan as table_plan
+from jaxbt.table import tick as table_tick
 
 Bool = Any  # a Python bool (known when the tree is compiled) or a traced bool scalar
 
@@ -164,6 +167,7 @@ class CompiledTree:
     layout: TreeLayout
     command_template: dict[str, jax.Array]
     policies: dict[str, Policy]
+    table: TablePlan | None = None
 
     @property
     def learning_nodes(self) -> tuple[NodeInfo, ...]:
@@ -203,8 +207,12 @@ def compile(  # noqa: A001 - the contract names it compile
     blackboard: SequenceT[Entry] = (),
     policies: Mapping[str, Policy] | None = None,
     name: str = "tree",
+    table: bool | None = None,
 ) -> CompiledTree:
-    """Check the tree against the example observation and command template, and compile it."""
+    """Check the tree against the example observation and command template, and compile it.
+
+    `table` picks the table-driven tick (jaxbt/table.py: fast to compile for big trees) where
+    the tree's node kinds allow it; None picks it for trees of TABLE_MIN_NODES nodes or more."""
     layout = build_layout(tree, blackboard)
     template = {k: jnp.asarray(v) for k, v in (command or {}).items()}
     ctx = LeafContext(obs, layout.entries, template)
@@ -222,7 +230,10 @@ def compile(  # noqa: A001 - the contract names it compile
     for i in layout.learning:
         node = layout.nodes[i].node
         resolved[node.name] = policies.get(node.name) or default_policy(node)
-    return CompiledTree(tree, name, layout.nodes, layout, template, resolved)
+    if table is None:
+        table = len(layout.nodes) >= TABLE_MIN_NODES
+    plan = table_plan(layout) if table else None
+    return CompiledTree(tree, name, layout.nodes, layout, template, resolved, plan)
 
 
 def _check_node(ctx: LeafContext, info: NodeInfo) -> None:
@@ -321,9 +332,34 @@ class _Tick:
     # ------------------------------------------------------------ evaluation
 
     def run(self) -> TickOut:
+        if self.tree.table is not None:
+            try:
+                return self._run_table(self.tree.table)
+            except UnsupportedError:
+                pass  # an action writes the blackboard: only the scalar tick orders that
         root = self.ev(0, True)
         status = jnp.asarray(root.code(), STATUS_DTYPE)
         return TickOut(status, dict(self.command), self._next_state(), self._trace())
+
+    def _run_table(self, plan: TablePlan) -> TickOut:
+        def call(info: NodeInfo) -> tuple[Any, Mapping[str, Any]]:
+            node = info.node
+            if isinstance(node, Condition):
+                c = _static_bool(node.fn(self.obs, self.view(info.path)))
+                return _where(c, SUCCESS, FAILURE), {}
+            res = node.fn(self.obs, self.view(info.path))
+            if res.blackboard:
+                raise UnsupportedError(info.path)
+            return jnp.asarray(res.status, jnp.int32), res.command
+
+        status, command, cursor, ticked, codes = table_tick(
+            plan, self.infos, self.state.cursor, call, self.command)
+        state = TreeState(
+            cursor=cursor, counter=jnp.zeros((0,), jnp.int32),
+            blackboard={k: jnp.asarray(v) for k, v in self.values.items()},
+            known={k: jnp.asarray(v, bool) for k, v in self.known.items()},
+            age={k: jnp.asarray(v, jnp.int32) for k, v in self.age.items()})
+        return TickOut(status, command, state, Trace(ticked, codes, {}))
 
     def ev(self, i: int, mask: Bool) -> St:
         """Evaluate node i as if ticked, applying its effects under `mask`."""
