@@ -137,11 +137,14 @@ def tick(plan_: TablePlan, infos: tuple[NodeInfo, ...], cursor: Any,
         for field, value in command.items():
             writes.setdefault(field, []).append((i, value))
     n_levels = len(plan_.levels)
+    leaf_at = {i: k for k, i in enumerate(plan_.leaves)}
+    leaf_vec = jnp.concatenate([_pack_codes([code[i] for i in plan_.leaves]),
+                                jnp.zeros((1,), jnp.int32)])
     status: list[Any] = [None] * n_levels
     extra: list[dict[str, Any]] = [{} for _ in range(n_levels)]
     for d in range(n_levels - 1, -1, -1):
         lv, comp = plan_.levels[d], plan_.composite[d]
-        leaf_codes = jnp.stack([jnp.asarray(code.get(int(i), 0), jnp.int32) for i in lv])
+        leaf_codes = leaf_vec[np.array([leaf_at.get(int(i), len(leaf_at)) for i in lv])]
         if comp is None:
             status[d] = leaf_codes
             continue
@@ -179,6 +182,25 @@ def tick(plan_: TablePlan, infos: tuple[NodeInfo, ...], cursor: Any,
     trace_status = jnp.where(ticked_all, code_all, INVALID).astype(STATUS_DTYPE)
     root = status[0][0].astype(STATUS_DTYPE)
     return root, command, next_cursor, ticked_all, trace_status
+
+
+def _pack_codes(codes: list[Any]) -> Any:
+    """Stack 2-bit status codes cheaply: 16 to a word in elementwise passes, then unpacked in
+    one vectorised pass (stacking scalars directly costs XLA one kernel per leaf)."""
+    words = []
+    for start in range(0, len(codes), 16):
+        const, word = 0, None
+        for bit, c in enumerate(codes[start:start + 16]):
+            if isinstance(c, (int, np.integer)):
+                const |= int(c) << (2 * bit)
+            else:
+                term = jnp.asarray(c, jnp.uint32) << jnp.uint32(2 * bit)
+                word = term if word is None else word | term
+        words.append(jnp.uint32(const) if word is None else word | jnp.uint32(const))
+    packed = jnp.stack([jnp.asarray(w, jnp.uint32) for w in words])
+    shifts = jnp.arange(0, 32, 2, dtype=jnp.uint32)
+    bits = (packed[:, None] >> shifts[None, :]) & jnp.uint32(3)
+    return bits.reshape(-1)[:len(codes)].astype(jnp.int32)
 
 
 def _composite(comp: Level, cs: Any, cursor: Any) -> dict[str, Any]:
