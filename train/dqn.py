@@ -112,7 +112,10 @@ class DQNConfig:
     @classmethod
     def cartpole(cls, **changes: Any) -> DQNConfig:
         """Settings that solve gymnax CartPole-v1 on a CPU in 160k steps (8 envs, one gradient
-        step per 4 env steps, learning rate annealed to 0 so the final policy settles)."""
+        step per 4 env steps, learning rate annealed to 0 so the final policy settles).
+
+        Fragile: key 0 solves; other seeds (and key 0 under vmap) end between about 20 and 300.
+        """
         base = cls(
             total_timesteps=160_000, num_envs=8, buffer_size=50_000, learning_rate=1e-3,
             anneal_lr=True, batch_size=64, gamma=0.99, learning_starts=1000, train_freq=1,

@@ -11,6 +11,7 @@ from train.envs import make_gymnax
 
 ENV, ENV_PARAMS = make_gymnax("CartPole-v1")
 SOLVED = 475.0
+PPO_SEEDS = (0, 1, 2)
 SMALL = {
     "ppo": (ppo, ppo.PPOConfig(num_envs=4, n_steps=16, num_minibatches=2, update_epochs=2,
                                total_timesteps=4 * 16 * 6, updates_per_call=2)),
@@ -20,25 +21,30 @@ SMALL = {
 }
 
 
-def _solve(module, config, seed):
+def _solve(module, config, seeds):
+    """Train the seeds vmapped in one jit; 100 greedy episodes of each seed's last params."""
     trainer = module.make_train(config, ENV, ENV_PARAMS)
-    state, metrics = jax.jit(trainer.train)(jax.random.key(seed))
-    returns = trainer.evaluate(state.params, jax.random.key(10_000), 100)
-    return trainer, state, metrics, np.asarray(returns)
+    keys = jnp.stack([jax.random.key(s) for s in seeds])
+    state, metrics = jax.jit(jax.vmap(trainer.train))(keys)
+    evaluate = jax.jit(jax.vmap(lambda p: trainer.evaluate(p, jax.random.key(10_000), 100)))
+    return trainer, state, metrics, np.asarray(evaluate(state.params))
 
 
-def test_ppo_solves_cartpole():
+def test_ppo_solves_cartpole_for_every_seed():
     config = ppo.PPOConfig.cartpole()
-    _, state, metrics, returns = _solve(ppo, config, 0)
-    assert returns.shape == (100,)
-    assert returns.mean() >= SOLVED, returns.mean()
-    assert int(state.env_steps) == config.num_updates * config.batch_size
-    assert metrics["episode_return"].shape == (config.num_updates,)
+    _, state, metrics, returns = _solve(ppo, config, PPO_SEEDS)
+    assert returns.shape == (len(PPO_SEEDS), 100)
+    assert (returns.mean(axis=1) >= SOLVED).all(), returns.mean(axis=1)
+    assert (np.asarray(state.env_steps) == config.num_updates * config.batch_size).all()
+    assert metrics["episode_return"].shape == (len(PPO_SEEDS), config.num_updates)
 
 
 def test_dqn_solves_cartpole():
+    # One seed, not vmapped: DQNConfig.cartpole() is still fragile across seeds (see its docstring).
     config = dqn.DQNConfig.cartpole()
-    _, state, _, returns = _solve(dqn, config, 0)
+    trainer = dqn.make_train(config, ENV, ENV_PARAMS)
+    state, _ = jax.jit(trainer.train)(jax.random.key(0))
+    returns = np.asarray(trainer.evaluate(state.params, jax.random.key(10_000), 100))
     assert returns.mean() >= SOLVED, returns.mean()
     assert int(state.grad_steps) > 0
 
