@@ -8,6 +8,7 @@ import jax.numpy as jnp
 
 from sims import constants as const
 from sims.grid import block_at, cell_of, flat_index, in_bounds, solid_at, unflat_index
+from sims.lookup import take
 from sims.state import Agent, Aim, Drops
 
 
@@ -17,7 +18,7 @@ def mine(agent: Agent, aim: Aim, mining_allowed: jax.Array) -> tuple[Agent, jax.
     on_block = mining_allowed & (agent.attacking == 1) & (aim.cell >= 0)
     same = on_block & (aim.cell == agent.mining_cell)
     progress = jnp.where(same, agent.mining_progress + 1.0, jnp.where(on_block, 1.0, 0.0))
-    finished = on_block & (progress >= const.HARDNESS_TICKS[aim.block])
+    finished = on_block & (progress >= take(const.HARDNESS_TICKS, aim.block))
     agent = agent.replace(
         mining_cell=jnp.where(on_block & ~finished, aim.cell, -1).astype(jnp.int32),
         mining_progress=jnp.where(finished, 0.0, progress),
@@ -36,7 +37,7 @@ def placement(
 ) -> tuple[jax.Array, jax.Array]:
     """Where the selected block would go (flat index) and whether placing it is legal: against the
     aimed face, into air inside the grid, overlapping neither the agent nor a live mob."""
-    target = unflat_index(grid, jnp.maximum(aim.cell, 0)) + const.FACE_NORMALS[aim.face]
+    target = unflat_index(grid, jnp.maximum(aim.cell, 0)) + take(const.FACE_NORMALS, aim.face)
     lo = target.astype(jnp.float32)
     hi = lo + 1.0
     free_space = ~boxes_overlap(lo, hi, agent_box[0], agent_box[1])
@@ -48,7 +49,7 @@ def placement(
         & (aim.face > 0)
         & in_bounds(grid, target)
         & (block_at(grid, target) == const.Block.AIR)
-        & const.PLACEABLE[item]
+        & take(const.PLACEABLE, item)
         & (agent.inventory[item] >= 1)
         & free_space
         & mobs_clear

@@ -41,7 +41,8 @@ def block_at(grid: jax.Array, cell: jax.Array) -> jax.Array:
 
 def solid_at(grid: jax.Array, cell: jax.Array) -> jax.Array:
     """Whether the blocks at integer cells (..., 3) are solid (collide)."""
-    return const.SOLID[block_at(grid, cell)]
+    block = block_at(grid, cell)
+    return (block != const.Block.AIR) & (block != const.Block.DOOR)  # constants.SOLID
 
 
 def cell_of(point: jax.Array) -> jax.Array:

@@ -10,6 +10,7 @@ from flax import struct
 from sims import constants as const
 from sims.combat import explosion_damage
 from sims.grid import cell_of, solid_at
+from sims.lookup import take
 from sims.physics import move_box, vertical_motion
 from sims.state import Mobs, Params
 
@@ -30,13 +31,13 @@ class MobAttacks:
 
 def centre(mobs: Mobs) -> jax.Array:
     """Centre of each mob's box (M, 3)."""
-    h = MOB_HEIGHT[mobs.kind]
+    h = take(MOB_HEIGHT, mobs.kind)
     return mobs.pos + jnp.stack([jnp.zeros_like(h), h / 2, jnp.zeros_like(h)], axis=-1)
 
 
 def boxes(mobs: Mobs) -> tuple[jax.Array, jax.Array]:
     """Each mob's box corners (lo, hi), (M, 3) each."""
-    h = MOB_HEIGHT[mobs.kind]
+    h = take(MOB_HEIGHT, mobs.kind)
     w = jnp.full_like(h, const.MOB_HALF_WIDTH)
     lo = mobs.pos - jnp.stack([w, jnp.zeros_like(h), w], axis=-1)
     hi = mobs.pos + jnp.stack([w, h, w], axis=-1)
@@ -71,7 +72,7 @@ def act(
     wish = jnp.where(is_skel[:, None], skel_move, chase_move)
     wish = wish / jnp.maximum(jnp.linalg.norm(wish, axis=-1, keepdims=True), 1.0)
     wish = jnp.where(mobs.alive[:, None], wish, 0.0)
-    speed = params.mob_speed[kind]
+    speed = take(params.mob_speed, kind)
 
     ahead = mobs.pos + jnp.stack([wish[:, 0] * 0.6, jnp.full_like(dist, 0.5), wish[:, 1] * 0.6], -1)
     step_up = solid_at(grid, cell_of(ahead)) & mobs.on_ground & jnp.any(wish != 0, axis=-1)
@@ -82,7 +83,7 @@ def act(
     )
     delta = jnp.where(mobs.alive[:, None], delta, 0.0)
     move = jax.vmap(move_box, in_axes=(None, 0, 0, None, 0))
-    pos, hit = move(grid, mobs.pos, delta, const.MOB_HALF_WIDTH, MOB_HEIGHT[kind])
+    pos, hit = move(grid, mobs.pos, delta, const.MOB_HALF_WIDTH, take(MOB_HEIGHT, kind))
     landed = hit[:, 1] & (delta[:, 1] < 0)
     vy = jnp.where(hit[:, 1], 0.0, vy)
     friction = jnp.where(landed, const.GROUND_FRICTION, 0.91)
@@ -108,7 +109,7 @@ def act(
     explode = mobs.alive & is_creeper & (fuse >= params.creeper_fuse)
     blast = jnp.where(explode, explosion_damage(dist, params.explosion_power), 0.0)
 
-    start = mobs.pos + jnp.stack([0.5 * d[:, 0], MOB_EYE[kind], 0.5 * d[:, 1]], -1)
+    start = mobs.pos + jnp.stack([0.5 * d[:, 0], take(MOB_EYE, kind), 0.5 * d[:, 1]], -1)
     target = agent_pos + jnp.asarray([0.0, const.AGENT_HEIGHT / 3, 0.0])
     aim = target[None, :] - start
     aim = aim.at[:, 1].add(0.2 * jnp.sqrt(aim[:, 0] ** 2 + aim[:, 2] ** 2))

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 from sims import constants as const
 from sims import mobs as mobs_lib
 from sims.agent import eye
-from sims.grid import cell_of, window_at
+from sims.grid import block_at, cell_of
 from sims.physics import heading, wrap_degrees, yaw_pitch_towards
 from sims.state import Params, World
 from sims.step import target_point
@@ -19,31 +19,36 @@ NO_ENEMY_DISTANCE = 100.0  # enemy_distance when there is no live enemy
 _COMPASS = jnp.asarray(
     [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)], jnp.float32
 )  # (forward, right) of N, NE, E, SE, S, SW, W, NW
+_COMPASS_UNIT = _COMPASS / jnp.linalg.norm(_COMPASS, axis=-1, keepdims=True)
+_NINE_BITS = jnp.left_shift(1, jnp.arange(9, dtype=jnp.int32))  # feet-layer cell (x, z) -> bit
 _PROBE = 0.6  # blocks from the feet centre to the probed point: half the width plus 0.3
 
 
+_WINDOW = jnp.stack(
+    jnp.meshgrid(jnp.arange(3), jnp.arange(4), jnp.arange(3), indexing="ij"), -1
+).astype(jnp.int32)  # (3, 4, 3, 3) cell offsets of the surroundings window from its corner
+
+
 def surroundings(world: World) -> jax.Array:
-    """(3, 4, 3) block ids around the agent's cell: x, z from -1 to +1, y from feet-1 to head+1."""
+    """(3, 4, 3) block ids around the agent's cell: x, z from -1 to +1, y from feet-1 to head+1.
+    One gather of the 36 cells (a sliced window re-shifted at the grid's edges costs ~10x more)."""
     base = cell_of(world.agent.pos + jnp.asarray([0.0, 1e-3, 0.0]))
-    return window_at(world.grid, base - 1, (3, 4, 3))
+    return block_at(world.grid, base - 1 + _WINDOW)
 
 
 def blocked(world: World, around: jax.Array) -> jax.Array:
     """(8,) a solid block at foot height just past the agent's box toward each compass direction,
-    read from the surroundings window (`around`, row 1 is the feet's layer)."""
+    read from the surroundings window (`around`, row 1 is the feet's layer) as a 9-bit mask."""
     fwd, right = heading(world.agent.yaw)
-    dirs = _COMPASS[:, :1] * fwd[None] + _COMPASS[:, 1:] * right[None]
-    dirs = dirs / jnp.linalg.norm(dirs, axis=-1, keepdims=True)
+    dirs = _COMPASS_UNIT[:, :1] * fwd[None] + _COMPASS_UNIT[:, 1:] * right[None]
     p = world.agent.pos
-    probe = jnp.stack([p[0] + _PROBE * dirs[:, 0], p[2] + _PROBE * dirs[:, 1]], -1)
-    rel = jnp.floor(probe).astype(jnp.int32) - jnp.floor(p[jnp.asarray([0, 2])]).astype(jnp.int32)
-    slot = jnp.arange(3) - 1
-    onehot = (rel[:, 0, None, None] == slot[None, :, None]) & (
-        rel[:, 1, None, None] == slot[None, None, :]
-    )
-    feet = around[:, 1, :]
+    px = jnp.floor(p[0] + _PROBE * dirs[:, 0]).astype(jnp.int32) - jnp.floor(p[0]).astype(jnp.int32)
+    pz = jnp.floor(p[2] + _PROBE * dirs[:, 1]).astype(jnp.int32) - jnp.floor(p[2]).astype(jnp.int32)
+    feet = around[:, 1, :].reshape(-1)
     solid = (feet != const.Block.AIR) & (feet != const.Block.DOOR)
-    return jnp.any(onehot & solid[None], axis=(1, 2))
+    mask = jnp.sum(jnp.where(solid, _NINE_BITS, 0))
+    slot = jnp.clip((px + 1) * 3 + (pz + 1), 0, 8)  # probes move under one block: |px|, |pz| <= 1
+    return ((mask >> slot) & 1) == 1
 
 
 def _towards(world: World, point: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:

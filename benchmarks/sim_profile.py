@@ -1,0 +1,172 @@
+"""CPU-time profile of the subsystems of `sims.step` and `sims.observe` at one batch size.
+
+Each part runs T times inside one jitted `lax.scan` of `vmap(part)`; its outputs feed back into
+the carried worlds (a tiny nudge of the agent's position), so XLA cannot hoist it out of the loop.
+Timing is process CPU time (the machine is shared: wall time mixes in other jobs' load); parts
+are timed in interleaved rounds and the median per part is quoted, minus the median of an empty
+scan (the carry alone). Also: the cost of one grid gather per world and of a whole-grid pass.
+
+    python benchmarks/sim_profile.py [--scenario skeleton_arena] [--batch 4096] [--steps 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import sims  # noqa: E402
+from sims import arrows as arrows_lib  # noqa: E402
+from sims import (
+    blocks,  # noqa: E402
+    commands,  # noqa: E402
+)
+from sims import mobs as mobs_lib  # noqa: E402
+from sims.agent import apply_settings, apply_turning, walk  # noqa: E402
+
+step_lib = importlib.import_module("sims.step")  # the package exports the function `step`
+obs_lib = importlib.import_module("sims.observe")
+
+
+def random_commands(key: jax.Array, n: int) -> commands.Command:
+    """n random commands from one bits draw (every field moves; same mix as benchmarks/sim.py)."""
+    bits = jax.random.bits(key, (3, n), jnp.uint32)
+    w = bits[0]
+
+    def field(shift: int, width: int) -> jax.Array:
+        return ((w >> shift) & ((1 << width) - 1)).astype(jnp.int32)
+
+    unit = (bits[1:] >> 8).astype(jnp.float32) / float(1 << 24)
+    cmd = {k: jnp.broadcast_to(v, (n,)) for k, v in commands.noop().items()}
+    cmd["forward"] = field(0, 8) % 3 - 1
+    cmd["strafe"] = field(8, 8) % 3 - 1
+    cmd["attack"] = field(16, 1)
+    cmd["jump"] = field(17, 3) == 0
+    cmd["place"] = field(20, 3) == 0
+    cmd["look_at_enemy"] = field(23, 2) == 0
+    cmd["select"] = jnp.where(field(25, 2) == 0, field(0, 16) % sims.constants.N_ITEMS, -1)
+    cmd["craft"] = jnp.where(field(27, 2) == 0, field(8, 16) % sims.constants.N_RECIPES, -1)
+    cmd["turn"] = unit[0] * 60.0 - 30.0
+    cmd["pitch"] = unit[1] * 20.0 - 10.0
+    return cmd
+
+
+def _checksum(tree: Any) -> jax.Array:
+    """A float32 scalar that depends on every leaf (keeps outputs alive)."""
+    total = jnp.float32(0.0)
+    for leaf in jax.tree.leaves(tree):
+        if jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key):
+            continue
+        total = total + jnp.sum(leaf.astype(jnp.float32))
+    return total
+
+
+def scan_part(part: Callable, n: int, steps: int, params: Any, returns_world: bool) -> Callable:
+    """jit(worlds, key) -> worlds after `steps` scan iterations of vmap(part)(world, command)."""
+
+    def one(world, cmd):
+        out = part(world, cmd, params)
+        if returns_world:
+            return out
+        nudge = 1e-12 * _checksum(out)
+        agent = world.agent
+        return world.replace(agent=agent.replace(pos=agent.pos + nudge))
+
+    def run(worlds, key):
+        def body(worlds, k):
+            cmd = random_commands(k, n)
+            return jax.vmap(one)(worlds, cmd), None
+
+        return jax.lax.scan(body, worlds, jax.random.split(key, steps))[0]
+
+    return jax.jit(run)
+
+
+def parts() -> dict[str, tuple[Callable, bool]]:
+    """name -> (part(world, command, params), whether it returns a world)."""
+    box = step_lib.agent_box
+
+    def turning(w, c, p):
+        a = apply_settings(w.agent, c)
+        return apply_turning(a, c, p, mobs_lib.centre(w.mobs)[0], w.mobs.alive[0],
+                             step_lib.target_point(w, p))
+
+    return {
+        "empty (carry + commands)": (lambda w, c, p: w, True),
+        "step (whole)": (lambda w, c, p: sims.step(w, c, p), True),
+        "observe (whole)": (lambda w, c, p: sims.observe(w, p), False),
+        "step + observe": (lambda w, c, p: (lambda s: s.replace(agent=s.agent.replace(
+            pos=s.agent.pos + 1e-12 * _checksum(sims.observe(s, p)))))(sims.step(w, c, p)), True),
+        "observe: surroundings": (lambda w, c, p: obs_lib.surroundings(w), False),
+        "observe: blocked": (lambda w, c, p: obs_lib.blocked(w, obs_lib.surroundings(w)), False),
+        "settings + turning": (turning, False),
+        "eye ray (look)": (lambda w, c, p: step_lib.look(w, w.agent, p), False),
+        "melee": (lambda w, c, p: step_lib._melee(w, w.agent, jnp.zeros(w.mobs.alive.shape),
+                                                  p)[:3], False),
+        "agent motion (walk)": (lambda w, c, p: walk(w.grid, w.agent, c, p), False),
+        "placement test": (lambda w, c, p: blocks.placement(
+            w.grid, w.agent, w.aim, c["place"], box(w.agent), mobs_lib.boxes(w.mobs),
+            w.mobs.alive), False),
+        "dropped items": (lambda w, c, p: blocks.update_drops(w.grid, w.drops, w.agent), False),
+        "mobs": (lambda w, c, p: mobs_lib.act(w.grid, w.mobs, w.agent.pos, w.tick, p), False),
+        "arrows": (lambda w, c, p: arrows_lib.fly(w.grid, w.arrows, *box(w.agent), p), False),
+        "per-tick noise (fold_in + uniform)": (lambda w, c, p: jax.random.uniform(
+            jax.random.fold_in(w.key, w.tick), (4,)), False),
+        "one grid gather": (lambda w, c, p: w.grid.reshape(-1)[
+            jnp.clip(jnp.floor(w.agent.pos[0]).astype(jnp.int32), 0, 20)], False),
+        "whole-grid pass (sum)": (lambda w, c, p: jnp.sum(w.grid.astype(jnp.int32)), False),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="skeleton_arena")
+    ap.add_argument("--batch", type=int, default=4096)
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--only", nargs="*", help="names (substrings) of the parts to time")
+    args = ap.parse_args()
+    n, steps = args.batch, args.steps
+    params, static = sims.make_scenario(args.scenario)
+    pool = jax.jit(lambda k: sims.make_pool(k, params, static, 256))(jax.random.key(0))
+    worlds = jax.tree.map(lambda a: a[jnp.arange(n) % 256], pool)
+    worlds = worlds.replace(key=jax.random.split(jax.random.key(1), n))
+    warm = scan_part(lambda w, c, p: sims.step(w, c, p), n, 30, params, True)
+    worlds = jax.block_until_ready(warm(worlds, jax.random.key(2)))  # arrows in flight
+
+    chosen = {k: v for k, v in parts().items()
+              if not args.only or k.startswith("empty") or any(s in k for s in args.only)}
+    runs = {}
+    for name, (fn, returns_world) in chosen.items():
+        t0 = time.process_time()
+        runs[name] = scan_part(fn, n, steps, params, returns_world)
+        jax.block_until_ready(runs[name](worlds, jax.random.key(3)))
+        print(f"  compiled {name} ({time.process_time() - t0:.1f} s CPU)", flush=True)
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    for r in range(args.rounds):
+        for name, run in runs.items():
+            t0 = time.process_time()
+            jax.block_until_ready(run(worlds, jax.random.key(4 + r)))
+            times[name].append((time.process_time() - t0) / steps)
+    base = statistics.median(times["empty (carry + commands)"])
+    print(f"\n{args.scenario} at {n} worlds, {steps} scanned steps, CPU time per step "
+          f"(median of {args.rounds}; 'net' subtracts the empty scan, {1e3 * base:.2f} ms)")
+    for name, ts in times.items():
+        med = statistics.median(ts)
+        net = max(med - base, 1e-9)
+        print(f"  {name:36s} {1e3 * med:8.2f} ms  net {1e3 * net:8.2f} ms "
+              f"{n / net:>14,.0f} world-steps per CPU-s")
+
+
+if __name__ == "__main__":
+    main()
