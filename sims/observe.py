@@ -31,7 +31,7 @@ _WINDOW = jnp.stack(
 
 def surroundings(world: World) -> jax.Array:
     """(3, 4, 3) block ids around the agent's cell: x, z from -1 to +1, y from feet-1 to head+1.
-    One gather of the 36 cells (a sliced window re-shifted at the grid's edges costs ~10x more)."""
+    One gather of the 36 cells (3.5x cheaper than a sliced window re-shifted at the edges)."""
     base = cell_of(world.agent.pos + jnp.asarray([0.0, 1e-3, 0.0]))
     return block_at(world.grid, base - 1 + _WINDOW)
 
