@@ -415,9 +415,12 @@ class _Tick:
     def _cursor(self, i: int) -> jax.Array:
         return self.state.cursor[self.layout.cursor_slot[i]]
 
-    def _sequence(self, i: int, node: Sequence, kids: tuple[int, ...], mask: Bool) -> St:
-        cursor = self._cursor(i) if node.memory else None
-        go: Bool = True  # child j is reached (every earlier ticked child succeeded)
+    def _through_children(self, i: int, memory: bool, kids: tuple[int, ...], mask: Bool,
+                          passes: str) -> tuple[Bool, Bool]:
+        """Tick children in order while each returns `passes` ("succ" for a Sequence, "fail" for
+        a Fallback); return (went through every child, some ticked child is running)."""
+        cursor = self._cursor(i) if memory else None
+        go: Bool = True  # child j is reached (every earlier ticked child passed)
         run: Bool = False
         running_child: Any = 0
         for j, k in enumerate(kids):
@@ -428,27 +431,17 @@ class _Tick:
             run = _or(run, here)
             if cursor is not None:
                 running_child = _where(here, j, running_child)
-            go = _and(go, s.succ)
+            go = _and(go, getattr(s, passes))
         if cursor is not None:
             self.pending.append((i, "cursor", self.layout.cursor_slot[i], running_child))
+        return go, run
+
+    def _sequence(self, i: int, node: Sequence, kids: tuple[int, ...], mask: Bool) -> St:
+        go, run = self._through_children(i, node.memory, kids, mask, "succ")
         return St(go, run)
 
     def _fallback(self, i: int, node: Fallback, kids: tuple[int, ...], mask: Bool) -> St:
-        cursor = self._cursor(i) if node.memory else None
-        go: Bool = True  # child j is reached (every earlier ticked child failed)
-        run: Bool = False
-        running_child: Any = 0
-        for j, k in enumerate(kids):
-            if cursor is not None:
-                go = (cursor == 0) if j == 0 else _or(cursor == j, go)
-            s = self.ev(k, _and(mask, go))
-            here = _and(go, s.run)
-            run = _or(run, here)
-            if cursor is not None:
-                running_child = _where(here, j, running_child)
-            go = _and(go, s.fail)
-        if cursor is not None:
-            self.pending.append((i, "cursor", self.layout.cursor_slot[i], running_child))
+        go, run = self._through_children(i, node.memory, kids, mask, "fail")
         # succeeded = neither failed through nor running: folds to a constant more often
         return St(_not(_or(go, run)), run)
 
