@@ -20,6 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import jax  # noqa: E402
@@ -29,36 +30,13 @@ import sims  # noqa: E402
 from sims import arrows as arrows_lib  # noqa: E402
 from sims import (
     blocks,  # noqa: E402
-    commands,  # noqa: E402
-)
+    )
 from sims import mobs as mobs_lib  # noqa: E402
 from sims.agent import apply_settings, apply_turning, walk  # noqa: E402
 
 step_lib = importlib.import_module("sims.step")  # the package exports the function `step`
 obs_lib = importlib.import_module("sims.observe")
-
-
-def random_commands(key: jax.Array, n: int) -> commands.Command:
-    """n random commands from one bits draw (every field moves; same mix as benchmarks/sim.py)."""
-    bits = jax.random.bits(key, (3, n), jnp.uint32)
-    w = bits[0]
-
-    def field(shift: int, width: int) -> jax.Array:
-        return ((w >> shift) & ((1 << width) - 1)).astype(jnp.int32)
-
-    unit = (bits[1:] >> 8).astype(jnp.float32) / float(1 << 24)
-    cmd = {k: jnp.broadcast_to(v, (n,)) for k, v in commands.noop().items()}
-    cmd["forward"] = field(0, 8) % 3 - 1
-    cmd["strafe"] = field(8, 8) % 3 - 1
-    cmd["attack"] = field(16, 1)
-    cmd["jump"] = field(17, 3) == 0
-    cmd["place"] = field(20, 3) == 0
-    cmd["look_at_enemy"] = field(23, 2) == 0
-    cmd["select"] = jnp.where(field(25, 2) == 0, field(0, 16) % sims.constants.N_ITEMS, -1)
-    cmd["craft"] = jnp.where(field(27, 2) == 0, field(8, 16) % sims.constants.N_RECIPES, -1)
-    cmd["turn"] = unit[0] * 60.0 - 30.0
-    cmd["pitch"] = unit[1] * 20.0 - 10.0
-    return cmd
+from sim import random_commands  # noqa: E402  (the same command mix as benchmarks/sim.py)
 
 
 def _checksum(tree: Any) -> jax.Array:
