@@ -19,7 +19,7 @@ from train import losses, networks
 from train.buffers import ReplayBuffer, buffer_add, buffer_init, buffer_sample
 from train.envs import ActionSpec, EnvBatch, FunctionalEnv, evaluate_policy
 from train.ppo import episode_metrics, run_chunks
-from train.types import Trainer, TrainerState, Transition
+from train.types import Trainer, TrainerState, Transition, check_config
 
 
 @dataclass(frozen=True)
@@ -53,10 +53,9 @@ class DQNConfig:
     eval_max_steps: int = 100_000
 
     def __post_init__(self) -> None:
-        for name in ("total_timesteps", "num_envs", "buffer_size", "batch_size", "train_freq",
-                     "gradient_steps", "target_update_interval", "updates_per_call"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"DQNConfig.{name} must be >= 1, got {getattr(self, name)}")
+        check_config(self, ("total_timesteps", "num_envs", "buffer_size", "batch_size",
+                            "train_freq", "gradient_steps", "target_update_interval",
+                            "updates_per_call"), "num_envs * train_freq")
         if self.learning_starts < 0:
             raise ValueError(f"DQNConfig.learning_starts must be >= 0, got {self.learning_starts}")
         if not 0.0 < self.tau <= 1.0:
@@ -75,13 +74,6 @@ class DQNConfig:
                 f"DQNConfig.total_timesteps={self.total_timesteps} is less than one update "
                 f"(num_envs * train_freq = {self.steps_per_update})"
             )
-        if self.num_updates % self.updates_per_call:
-            raise ValueError(
-                f"DQNConfig.updates_per_call={self.updates_per_call} must divide num_updates="
-                f"{self.num_updates} (total_timesteps // (num_envs * train_freq))"
-            )
-        if not self.widths or any(w < 1 for w in self.widths):
-            raise ValueError(f"DQNConfig.widths must be positive ints, got {self.widths}")
 
     @property
     def steps_per_update(self) -> int:

@@ -18,7 +18,7 @@ from flax import struct
 from train import losses, networks
 from train.envs import ActionSpec, EnvBatch, FunctionalEnv, evaluate_policy
 from train.returns import gae
-from train.types import Trainer, TrainerState, Transition
+from train.types import Trainer, TrainerState, Transition, check_config
 
 
 @dataclass(frozen=True)
@@ -49,10 +49,8 @@ class PPOConfig:
     eval_max_steps: int = 100_000
 
     def __post_init__(self) -> None:
-        for name in ("total_timesteps", "num_envs", "n_steps", "num_minibatches", "update_epochs",
-                     "updates_per_call"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"PPOConfig.{name} must be >= 1, got {getattr(self, name)}")
+        check_config(self, ("total_timesteps", "num_envs", "n_steps", "num_minibatches",
+                            "update_epochs", "updates_per_call"), "num_envs * n_steps")
         if self.num_updates < 1:
             raise ValueError(
                 f"PPOConfig.total_timesteps={self.total_timesteps} is less than one rollout "
@@ -63,13 +61,6 @@ class PPOConfig:
                 f"PPOConfig.num_minibatches={self.num_minibatches} must divide num_envs * n_steps"
                 f" = {self.num_envs * self.n_steps}"
             )
-        if self.num_updates % self.updates_per_call:
-            raise ValueError(
-                f"PPOConfig.updates_per_call={self.updates_per_call} must divide num_updates="
-                f"{self.num_updates} (total_timesteps // (num_envs * n_steps))"
-            )
-        if not self.widths or any(w < 1 for w in self.widths):
-            raise ValueError(f"PPOConfig.widths must be positive ints, got {self.widths}")
 
     @property
     def batch_size(self) -> int:

@@ -81,3 +81,19 @@ class Trainer:
     evaluate: Callable[[PyTree, jax.Array, int], jax.Array]
     num_updates: int
     network: Any = None
+
+
+def check_config(config: Any, positive: tuple[str, ...], per_update: str) -> None:
+    """Checks DQN and PPO configs share: fields that must be >= 1, a schedule of whole update
+    chunks (`per_update` names the env steps one update takes), and positive layer widths."""
+    cls = type(config).__name__
+    for name in positive:
+        if getattr(config, name) < 1:
+            raise ValueError(f"{cls}.{name} must be >= 1, got {getattr(config, name)}")
+    if config.num_updates % config.updates_per_call:
+        raise ValueError(
+            f"{cls}.updates_per_call={config.updates_per_call} must divide num_updates="
+            f"{config.num_updates} (total_timesteps // ({per_update}))"
+        )
+    if not config.widths or any(w < 1 for w in config.widths):
+        raise ValueError(f"{cls}.widths must be positive ints, got {config.widths}")
