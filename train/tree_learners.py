@@ -48,6 +48,9 @@ class NodeLearner:
       (bootstrap from the node's observation at the next tick).
     - `time_limit_bootstraps`: a mission cut by the time limit bootstraps (True, the default:
       the state is not terminal) or is treated as terminal (False, as Stable-Baselines 2 did).
+    - `reward_scale`: the node learns from `reward_scale * reward` (Table 2's +-1000 events
+      make TD errors of thousands; scaled, they fit the Huber loss's linear-quadratic knee).
+      Episode returns in the metrics stay in the reward's own units.
     """
 
     algorithm: dqn.DQNConfig | ppo.PPOConfig
@@ -57,6 +60,7 @@ class NodeLearner:
     not_ticked: str = "terminal"
     time_limit_bootstraps: bool = True
     init_params: Any = None
+    reward_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.algorithm, (dqn.DQNConfig, ppo.PPOConfig)):
@@ -71,6 +75,9 @@ class NodeLearner:
             raise NodeLearnerError(
                 f"NodeLearner.not_ticked must be one of {NOT_TICKED_MODES}, got "
                 f"{self.not_ticked!r}")
+        if not (isinstance(self.reward_scale, (int, float)) and self.reward_scale > 0):
+            raise NodeLearnerError(
+                f"NodeLearner.reward_scale must be a number > 0, got {self.reward_scale!r}")
 
     @property
     def kind(self) -> str:
@@ -193,6 +200,9 @@ class BoundLearner:
         was ticked (only those are learnt from)."""
         if self.learner.frozen:
             return state, {}
+        if self.learner.reward_scale != 1.0:
+            transitions = transitions.replace(
+                reward=transitions.reward * jnp.float32(self.learner.reward_scale))
         if self.learner.kind == "dqn":
             return self._update_dqn(state, transitions, valid, env_steps_before, env_steps, key)
         return self._update_ppo(state, transitions, valid, extras, key)

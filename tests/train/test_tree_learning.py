@@ -157,3 +157,43 @@ def test_non_finite_loss_stops_training_naming_the_node(tmp_path):
                               CONFIG.replace(total_steps=16 * 8 * 4, updates_per_call=2))
     with pytest.raises(NonFiniteError, match="tree/S/"):
         train_tree(setup, jax.random.key(0), checkpoint_dir=tmp_path, progress=False)
+
+
+@pytest.mark.parametrize("algorithm", [DQN.replace(learning_starts=0), PPO])
+def test_reward_scale_learns_from_scaled_rewards(algorithm):
+    """A learner with reward_scale s updates exactly as one given s times the rewards."""
+    def setup(scale, reward):
+        return make_tree_trainer(TreeLearningSetup(
+            tp.side_tree("S"), WORLD, {"S": NodeLearner(algorithm, reward, reward_scale=scale)},
+            CONFIG.replace(total_steps=16 * 8 * 10))).learners["S"]
+
+    def scaled_hit(obs, next_obs, node):
+        return 0.25 * tp.hit_reward(obs, next_obs, node)
+
+    scaled, plain = setup(0.25, tp.hit_reward), setup(1.0, scaled_hit)
+    state = scaled.init(jax.random.key(0))
+    k_obs, k_act, k_rew, k_learn = jax.random.split(jax.random.key(1), 4)
+    shape = (8, 16)
+    example = scaled.example_transition()
+    obs = jax.random.uniform(k_obs, shape + example.obs.shape)
+    action = jax.random.randint(k_act, shape, 0, scaled.nvec[0])
+    reward = jax.random.normal(k_rew, shape) * 100.0
+    flag = jnp.zeros(shape, bool)
+    mask = jnp.ones(shape + example.mask.shape, bool)
+    tr = type(example)(obs, action, reward, flag, flag, obs[::-1], mask, mask)
+    valid = jnp.ones(shape, bool)
+    extras = {"log_prob": jnp.full(shape, -1.0), "value": jnp.zeros(shape)}
+    steps = (jnp.asarray(0), jnp.asarray(16 * 8))
+    a, _ = scaled.update(state, tr, valid, extras, *steps, k_learn)
+    b, _ = plain.update(state, tr.replace(reward=0.25 * reward), valid, extras, *steps, k_learn)
+    moved = False
+    for x, y, x0 in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params),
+                        jax.tree.leaves(state.params), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+        moved |= not np.allclose(np.asarray(x), np.asarray(x0))
+    assert moved
+
+
+def test_bad_reward_scale_is_refused():
+    with pytest.raises(ValueError, match="reward_scale"):
+        NodeLearner(DQN, tp.hit_reward, reward_scale=0.0)
