@@ -26,7 +26,7 @@ import json
 import re
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +40,7 @@ from train import thesis_trees2 as t2
 from train.evaluate import EvalResult, evaluate_tree
 from train.mob_worlds import TypedWorlds, inverse_length_weights, rotation_reset, rotation_types
 from train.policies import PolicyError, export_policy, import_policy, retrain_node
-from train.rewards import fight_reward
+from train.rewards import FightReward, fight_reward
 from train.tree_env import SimWorlds
 from train.tree_learners import NodeLearner
 from train.tree_train import TreeLearningSetup, make_tree_trainer, train_tree
@@ -134,12 +134,16 @@ def node_names(config: TreeConfiguration) -> tuple[str, ...]:
     return (t2.CONTROL_NODE,)
 
 
-def exp2_worlds() -> SimWorlds:
-    return SimWorlds("obstacle_arena", dict(ex.EXP1_OVERRIDES))
+def exp2_worlds(**overrides: Any) -> SimWorlds:
+    """`obstacle_arena` with Experiment 1's overrides (and `overrides`, e.g. a shorter
+    `time_limit` for a notebook's tiny run)."""
+    return SimWorlds("obstacle_arena", {**ex.EXP1_OVERRIDES, **overrides})
 
 
-def exp3_worlds(type_weights: Sequence[float] = ()) -> TypedWorlds:
-    return TypedWorlds("mob_rotation", dict(ex.EXP1_OVERRIDES),
+def exp3_worlds(type_weights: Sequence[float] = (), **overrides: Any) -> TypedWorlds:
+    """`mob_rotation` with Experiment 1's overrides (and `overrides`), missions drawn with
+    `type_weights` (uniform when empty)."""
+    return TypedWorlds("mob_rotation", {**ex.EXP1_OVERRIDES, **overrides},
                        type_weights=tuple(type_weights))
 
 
@@ -184,11 +188,48 @@ class TreeResult:
         return row
 
 
-def _setup(tree, worlds, names: Sequence[str], budget: ex.Budget) -> TreeLearningSetup:
-    algorithm = ex.dqn_algorithm(budget)
+@dataclass(frozen=True)
+class NodeTraining:
+    """How Experiments 2 and 3 train a `*Control` node: Experiment 1's DQN (`dqn_algorithm`)
+    with more gradient steps per rollout chunk (there: 4 per `num_worlds x 8` ticks, ~1000 in
+    a 131k-tick run of 64 worlds, against the thesis's 25 000), exploration lasting until
+    the first missions of the lock-stepped worlds have ended (a mission is ~600 ticks), and
+    Table 2's reward scaled by `reward_scale` for learning (+-1000 events against the Huber
+    loss's knee at 1). The argmax policy does not depend on the scale; evaluation and curves
+    use Table 2's own units."""
+
+    reward_scale: float = 0.01
+    gradient_steps: int = 16
+    exploration_fraction: float = 0.3
+
+    def __post_init__(self) -> None:
+        if not self.reward_scale > 0:
+            raise ex.ExperimentError(f"NodeTraining.reward_scale must be > 0, got "
+                                     f"{self.reward_scale}")
+        if int(self.gradient_steps) < 1:
+            raise ex.ExperimentError(f"NodeTraining.gradient_steps must be >= 1, got "
+                                     f"{self.gradient_steps}")
+        if not 0.0 <= self.exploration_fraction <= 1.0:
+            raise ex.ExperimentError(f"NodeTraining.exploration_fraction must be in [0, 1], "
+                                     f"got {self.exploration_fraction}")
+
+    def algorithm(self, budget: ex.Budget):
+        return ex.dqn_algorithm(budget).replace(gradient_steps=int(self.gradient_steps),
+                                                exploration_fraction=self.exploration_fraction)
+
+    def reward(self) -> FightReward:
+        s = float(self.reward_scale)
+        return FightReward(*(s * getattr(fight_reward, f) for f in FIGHT_REWARD_FIELDS))
+
+
+FIGHT_REWARD_FIELDS = ("step", "dealt", "kill", "taken", "death")
+
+
+def _setup(tree, worlds, names: Sequence[str], budget: ex.Budget,
+           training: NodeTraining = NodeTraining()) -> TreeLearningSetup:
+    algorithm, reward = training.algorithm(budget), training.reward()
     return TreeLearningSetup(tree=tree, env=worlds,
-                             learners={n: NodeLearner(algorithm, reward=fight_reward)
-                                       for n in names},
+                             learners={n: NodeLearner(algorithm, reward=reward) for n in names},
                              config=budget.tree_config("dqn"), mission_reward=fight_reward)
 
 
@@ -225,9 +266,10 @@ def _save(out: Path | None, config: TreeConfiguration, trainer, params: Mapping[
 
 
 def train_row(config: TreeConfiguration, worlds, budget: ex.Budget, key, out: Path | None,
-              progress: bool, typed: bool) -> tuple[TreeResult, Any]:
+              progress: bool, typed: bool, training: NodeTraining = NodeTraining()
+              ) -> tuple[TreeResult, Any]:
     """Train a configuration's learning nodes, evaluate them, save their policies."""
-    setup = _setup(config.build(), worlds, node_names(config), budget)
+    setup = _setup(config.build(), worlds, node_names(config), budget, training)
     k_train, k_eval = jax.random.split(key)
     start = time.perf_counter()
     result = train_tree(setup, k_train, progress=progress,
@@ -275,8 +317,11 @@ def reuse_checkpoint(out: Path, budget: ex.Budget, key, progress: bool) -> Path:
 def run_exp2(out_dir: str | Path, budget: str | ex.Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0,
              checkpoint: str | Path | None = None, progress: bool = True,
-             command: str | None = None) -> list[dict[str, Any]]:
-    """Run Experiment 2 and write its results folder; returns the table rows."""
+             command: str | None = None, training: NodeTraining = NodeTraining()
+             ) -> list[dict[str, Any]]:
+    """Run Experiment 2 and write its results folder; returns the table rows. The reused
+    policy (trained by Experiment 1's runner unless `checkpoint` is given) keeps Experiment 1's
+    settings; the nodes trained here use `training`."""
     budget = ex.budget_of(budget)
     chosen = configurations("exp2", configs)
     out = Path(out_dir)
@@ -288,7 +333,8 @@ def run_exp2(out_dir: str | Path, budget: str | ex.Budget = "full",
     log, results = _log(progress), []
     for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
         if config.kind == "dqn":
-            r, _ = train_row(config, worlds, budget, k, out, progress, typed=False)
+            r, _ = train_row(config, worlds, budget, k, out, progress, typed=False,
+                             training=training)
         elif config.kind == "reuse":
             trainer = make_tree_trainer(_setup(config.build(), worlds, (t2.CONTROL_NODE,),
                                                budget))
@@ -301,7 +347,7 @@ def run_exp2(out_dir: str | Path, budget: str | ex.Budget = "full",
             r = fixed_row(config, worlds, budget.eval_episodes, k, typed=False)
         log(r)
         results.append(r)
-    report.write_results(out, results, exp2_meta(budget, seed, checkpoint, command))
+    report.write_results(out, results, exp2_meta(budget, seed, checkpoint, command, training))
     return [r.row() for r in results]
 
 
@@ -337,22 +383,25 @@ def _best_policy(results: Sequence[TreeResult], enemy: str) -> tuple[str, str, A
 
 
 def combined_row(config: TreeConfiguration, done: Sequence[TreeResult], budget: ex.Budget,
-                 key, out: Path | None, progress: bool) -> TreeResult:
+                 key, out: Path | None, progress: bool,
+                 training: NodeTraining = NodeTraining(),
+                 world_overrides: Mapping[str, Any] | None = None) -> TreeResult:
     """Combined: the best skeleton and zombie policies of `done`, frozen, and a creeper policy
-    trained alone on creeper missions."""
+    trained alone on creeper missions (`world_overrides` go to `exp3_worlds`)."""
     picks = {e: _best_policy(done, e) for e in ("skeleton", "zombie")}
     params = {t2.node_for_type(3, e): p for e, (_, _, p) in picks.items()}
     creeper = t2.node_for_type(3, "creeper")
-    worlds = exp3_worlds((0.0, 0.0, 1.0))  # only the creeper node learns
-    setup = _setup(config.build(), worlds, t2.type_node_names(3), budget)
+    extra = dict(world_overrides or {})
+    worlds = exp3_worlds((0.0, 0.0, 1.0), **extra)  # only the creeper node learns
+    setup = _setup(config.build(), worlds, t2.type_node_names(3), budget, training)
     k_train, k_eval = jax.random.split(key)
     start = time.perf_counter()
     result = retrain_node(setup, creeper, params, k_train, progress=progress,
                           log_dir=None if out is None else out / "logs" / config.slug)
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
-    ev, types = _evaluate(result.trainer, result.params, exp3_worlds(), budget.eval_episodes,
-                          k_eval, True, budget.eval_mode)
+    ev, types = _evaluate(result.trainer, result.params, exp3_worlds(**extra),
+                          budget.eval_episodes, k_eval, True, budget.eval_mode)
     _save(out, config, result.trainer, result.params)
     note = "; ".join(f"{e}: {c}'s {n!r}" for e, (c, n, _) in picks.items())
     note += "; creeper: newly trained alone (others frozen), creeper missions only"
@@ -363,7 +412,8 @@ def combined_row(config: TreeConfiguration, done: Sequence[TreeResult], budget: 
 def run_exp3(out_dir: str | Path, budget: str | ex.Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
              command: str | None = None, steps_factor: int = 3,
-             sampling: str = "inverse length") -> list[dict[str, Any]]:
+             sampling: str = "inverse length", training: NodeTraining = NodeTraining()
+             ) -> list[dict[str, Any]]:
     """Run Experiment 3 and write its results folder; returns the table rows. Each trained
     configuration gets `steps_factor` x the budget's ticks (the thesis: 75 000 = 3 x 25 000);
     `sampling` is "inverse length" (see the module docstring) or "rotation" (uniform types)."""
@@ -384,30 +434,35 @@ def run_exp3(out_dir: str | Path, budget: str | ex.Budget = "full",
     log, results = _log(progress), []
     for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
         if config.kind == "combined":
-            r = combined_row(config, results, budget, k, out, progress)
+            r = combined_row(config, results, budget, k, out, progress, training)
         else:
-            r, _ = train_row(config, worlds, long_budget, k, out, progress, typed=True)
+            r, _ = train_row(config, worlds, long_budget, k, out, progress, typed=True,
+                             training=training)
         log(r)
         results.append(r)
     report.write_results(out, results, exp3_meta(budget, seed, command, steps_factor, sampling,
-                                                 weights, lengths))
+                                                 weights, lengths, training))
     write_per_type(out, results)
     return [r.row() for r in results]
 
 
-def exp2_meta(budget: ex.Budget, seed: int, checkpoint: Any, command: str | None) -> dict:
+def exp2_meta(budget: ex.Budget, seed: int, checkpoint: Any, command: str | None,
+              training: NodeTraining = NodeTraining()) -> dict:
     """table.json's header for Experiment 2."""
     return {"experiment": "exp2", "scenario": "obstacle_arena",
-            "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__, "seed": seed,
+            "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__,
+            "node_training": asdict(training), "seed": seed,
             "reused_checkpoint": None if checkpoint is None else str(checkpoint),
             "command": command}
 
 
 def exp3_meta(budget: ex.Budget, seed: int, command: str | None, steps_factor: int,
-              sampling: str, weights: Sequence[float], lengths: Sequence[float] | None) -> dict:
+              sampling: str, weights: Sequence[float], lengths: Sequence[float] | None,
+              training: NodeTraining = NodeTraining()) -> dict:
     """table.json's header for Experiment 3."""
     return {"experiment": "exp3", "scenario": "mob_rotation",
             "overrides": dict(ex.EXP1_OVERRIDES), "budget": budget.__dict__,
+            "node_training": asdict(training),
             "steps_factor": steps_factor, "sampling": sampling,
             "type_weights": dict(zip(t2.ENEMY_TYPES, weights, strict=True)),
             "manual_mission_length": None if lengths is None
@@ -501,7 +556,8 @@ def write_benchmarks_section(experiment: str, out: Path, note: str = "") -> str:
     title = {"exp2": "Experiment 2 (Table 4)", "exp3": "Experiment 3 (Table 5)"}[experiment]
     md = (f"## {title}, `{meta.get('command')}`\n\n"
           f"Scenario `{meta.get('scenario')}` with overrides `{meta.get('overrides')}`; budget "
-          f"`{meta.get('budget')}`.\n\n" + report.table_markdown(rows) + "\n"
+          f"`{meta.get('budget')}`; node training `{meta.get('node_training')}`.\n\n"
+          + report.table_markdown(rows) + "\n"
           + claims_markdown(experiment, rows))
     if experiment == "exp3":
         md += (f"\nMission sampling: {meta.get('sampling')}, type weights "
@@ -519,6 +575,6 @@ __all__ = [
     "exp3_meta", "THESIS_TABLE5", "claims_markdown",
     "write_benchmarks_section", "REGISTRY", "REUSE_SOURCE", "PolicyError", "TreeConfiguration",
     "TreeResult", "configurations", "exp2_worlds", "exp3_worlds", "mission_weights",
-    "node_names", "per_type_markdown", "reuse_checkpoint", "run_exp2", "run_exp3",
+    "NodeTraining", "node_names", "per_type_markdown", "reuse_checkpoint", "run_exp2", "run_exp3",
     "write_per_type",
 ]
