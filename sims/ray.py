@@ -30,65 +30,50 @@ def cast(
     """Walk `steps` cell boundaries from `origin` along unit `direction`; report the first non-air
     block entered at distance <= max_distance. The origin's own cell is not tested.
 
-    A `fori_loop`: unrolled, XLA:CPU duplicates the chained gathers across fusions.
+    The cells a ray crosses do not depend on the blocks, so a `scan` walks them (arithmetic
+    only) and one gather reads all `steps` cells: under `vmap` on XLA:CPU a gather costs about
+    as much as fifty elementwise ops, and unrolling the walk doubles the step's compile time.
     """
     X, Y, Z = grid.shape
-    flat = grid.reshape(-1)
-    strides = (Y * Z, Z, 1)
-    cell = [jnp.floor(origin[a]).astype(jnp.int32) for a in range(3)]
-    sign = [jnp.where(direction[a] >= 0, 1, -1).astype(jnp.int32) for a in range(3)]
-    t_max, t_delta = [], []
-    for a in range(3):
-        tiny = jnp.abs(direction[a]) < 1e-9
-        inv = 1.0 / jnp.where(tiny, 1.0, jnp.abs(direction[a]))
-        edge = jnp.where(sign[a] > 0, cell[a] + 1.0, cell[a].astype(jnp.float32))
-        t_delta.append(jnp.where(tiny, _BIG, inv))
-        t_max.append(jnp.where(tiny, _BIG, jnp.abs(edge - origin[a]) * inv))
+    limits = (X, Y, Z)
+    cell = jnp.floor(origin).astype(jnp.int32)
+    sign = jnp.where(direction >= 0, 1, -1).astype(jnp.int32)
+    tiny = jnp.abs(direction) < 1e-9
+    inv = 1.0 / jnp.where(tiny, 1.0, jnp.abs(direction))
+    edge = jnp.where(sign > 0, cell + 1.0, cell.astype(jnp.float32))
+    t_delta = jnp.where(tiny, _BIG, inv)
+    t_max = jnp.where(tiny, _BIG, jnp.abs(edge - origin) * inv)
 
-    sign = jnp.stack(sign)
-    t_delta = jnp.stack(t_delta)
-    limits = jnp.asarray([X, Y, Z], jnp.int32)
-    stride = jnp.asarray(strides, jnp.int32)
-
-    def body(_, carry):
-        cell, t_max, hit, hit_cell, hit_face, hit_block, hit_t = carry
+    def walk(carry, _):
+        cell, t_max = carry  # per-axis scalars: (3,)-vector ops do not vectorize under vmap
         take_x = (t_max[0] <= t_max[1]) & (t_max[0] <= t_max[2])
         take_y = ~take_x & (t_max[1] <= t_max[2])
-        takes = jnp.stack([take_x, take_y, ~take_x & ~take_y])
-        t = jnp.min(t_max)
-        cell = cell + jnp.where(takes, sign, 0)
-        t_max = t_max + jnp.where(takes, t_delta, 0.0)
-        inside = jnp.all((cell >= 0) & (cell < limits))
-        value = flat[jnp.sum(jnp.clip(cell, 0, limits - 1) * stride)].astype(jnp.int32)
-        block = jnp.where(inside, value, jnp.where(cell[1] >= Y, 0, const.Block.WALL))
-        new = (~hit) & (block != const.Block.AIR) & (t <= max_distance)
-        face = jnp.where(take_x, 1, jnp.where(take_y, 3, 5)) + jnp.any(takes & (sign < 0))
-        return (
-            cell,
-            t_max,
-            hit | new,
-            jnp.where(new, cell, hit_cell),
-            jnp.where(new, face, hit_face),
-            jnp.where(new, block, hit_block),
-            jnp.where(new, t, hit_t),
-        )
+        takes = (take_x, take_y, ~take_x & ~take_y)
+        t = jnp.minimum(jnp.minimum(t_max[0], t_max[1]), t_max[2])
+        cell = tuple(jnp.where(takes[a], cell[a] + sign[a], cell[a]) for a in range(3))
+        t_max = tuple(jnp.where(takes[a], t_max[a] + t_delta[a], t_max[a]) for a in range(3))
+        backward = jnp.where(take_x, sign[0], jnp.where(take_y, sign[1], sign[2])) < 0
+        face = jnp.where(take_x, 1, jnp.where(take_y, 3, 5)) + backward.astype(jnp.int32)
+        x, y, z = (jnp.clip(cell[a], 0, limits[a] - 1) for a in range(3))
+        inside = (x == cell[0]) & (y == cell[1]) & (z == cell[2])
+        outside = jnp.where(cell[1] >= Y, const.Block.AIR, const.Block.WALL)
+        return (cell, t_max), (jnp.stack(cell), t, face, (x * Y + y) * Z + z, inside, outside)
 
-    init = (
-        jnp.stack(cell),
-        jnp.stack(t_max),
-        jnp.asarray(False),
-        jnp.stack(cell),
-        jnp.asarray(0, jnp.int32),
-        jnp.asarray(0, jnp.int32),
-        jnp.asarray(jnp.inf, jnp.float32),
-    )
-    _, t_max, hit, hit_cell, hit_face, hit_block, hit_t = jax.lax.fori_loop(0, steps, body, init)
-    covered = jnp.min(t_max)
+    carry = (tuple(cell[a] for a in range(3)), tuple(t_max[a] for a in range(3)))
+    (_, t_max), visited = jax.lax.scan(walk, carry, None, length=steps)
+    cells, ts, faces, index, inside, outside = visited
+    values = grid.reshape(-1)[index].astype(jnp.int32)
+    blocks = jnp.where(inside, values, outside)
+    candidate = (blocks != const.Block.AIR) & (ts <= max_distance)
+    hit = jnp.any(candidate)
+    first = jnp.argmax(candidate)
+    covered = jnp.minimum(jnp.minimum(t_max[0], t_max[1]), t_max[2])
+    hit_t = jnp.where(hit, ts[first], jnp.inf)
     return RayHit(
         hit=hit,
-        cell=hit_cell,
-        face=hit_face.astype(jnp.int32),
-        block=hit_block,
+        cell=jnp.where(hit, cells[first], cell),
+        face=jnp.where(hit, faces[first], 0).astype(jnp.int32),
+        block=jnp.where(hit, blocks[first], 0).astype(jnp.int32),
         distance=hit_t,
         covered=jnp.where(hit, hit_t, jnp.minimum(covered, _BIG)),
     )
