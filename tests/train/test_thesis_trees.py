@@ -20,9 +20,14 @@ def scenario():
 
 
 @pytest.fixture(scope="module")
-def real_obs(scenario):
+def start_world(scenario):
     params, static = scenario
-    return sims.observe(sims.reset(jax.random.key(0), params, static), params)
+    return jax.jit(sims.reset, static_argnums=2)(jax.random.key(0), params, static)
+
+
+@pytest.fixture(scope="module")
+def real_obs(scenario, start_world):
+    return jax.jit(sims.observe)(start_world, scenario[0])
 
 
 def _node(tree) -> LearningAction:
@@ -70,25 +75,35 @@ def test_continuous_distance_is_clipped_and_scaled(real_obs):
         np.testing.assert_allclose(np.asarray(vec), [want], atol=1e-6)
 
 
-def _fixed_policy(action):
-    def policy(params, obs, mask, key):
-        return jnp.asarray(action, jnp.int32), {}
-    return policy
+def _choice_policy(params, obs, mask, key):
+    """The action is whatever the node's parameters say: one compiled tick serves every choice."""
+    return jnp.asarray(params, jnp.int32), {}
+
+
+SIM_STEP = jax.jit(sims.step)
+"""One world's step, compiled once for every command below (the sims tests jit the same
+function, so a warm compilation cache serves them all)."""
 
 
 @pytest.mark.parametrize("act_name", ["9 actions", "8 move stop", "multi"])
-def test_learning_tree_ticks_on_the_sim_and_writes_the_chosen_action(scenario, real_obs,
-                                                                     act_name):
+def test_learning_tree_ticks_on_the_sim_and_writes_the_chosen_action(scenario, start_world,
+                                                                     real_obs, act_name):
     params, static = scenario
     tree = tt.learning_tree("5 obs", act_name)
     groups = tt.actions(act_name)
     multi = act_name == "multi"
     choices = [(0, 0, 0), (2, 1, 3), (1, 2, 2)] if multi else list(range(len(groups)))
-    for choice in choices:
-        bt = tt.compile_fight_tree(tree, params, static, {tt.FIGHT_NODE: _fixed_policy(choice)})
-        out = bt.tick(None, bt.init(), real_obs, jax.random.key(1))
-        assert set(out.command) == set(sims.commands.noop())
+    bt = tt.compile_fight_tree(tree, params, static, {tt.FIGHT_NODE: _choice_policy})
+    # every choice in one jitted call: the choice is a traced policy parameter, not a constant
+    tick = jax.jit(jax.vmap(bt.tick, in_axes=(0, None, None, None)))
+    outs = tick({tt.FIGHT_NODE: jnp.asarray(choices, jnp.int32)}, bt.init(), real_obs,
+                jax.random.key(1))
+    assert set(outs.command) == set(sims.commands.noop())
+    for j, choice in enumerate(choices):
+        out = jax.tree.map(lambda x, j=j: x[j], outs)
         assert bool(out.trace.learning[tt.FIGHT_NODE].ticked)
+        np.testing.assert_array_equal(np.asarray(out.trace.learning[tt.FIGHT_NODE].action),
+                                      np.asarray(choice))
         # the expected command: the chosen actions' writes composed left to right
         chosen = ([g[i] for g, i in zip(groups, choice, strict=True)] if multi
                   else [groups[choice]])
@@ -97,8 +112,10 @@ def test_learning_tree_ticks_on_the_sim_and_writes_the_chosen_action(scenario, r
             result = a.fn(real_obs, None)
             want.update({k: v for k, v in result.command.items()})
         for k, v in want.items():
-            np.testing.assert_array_equal(np.asarray(out.command[k]), np.asarray(v), err_msg=k)
-        sims.step(sims.reset(jax.random.key(2), params, static), out.command, params)
+            np.testing.assert_array_equal(np.asarray(out.command[k]), np.asarray(v),
+                                          err_msg=f"{choice} {k}")
+        # the simulator accepts the command the tree wrote
+        assert int(SIM_STEP(start_world, out.command, params).tick) == 1
 
 
 def test_eight_move_stop_always_sets_both_motions():
@@ -113,10 +130,17 @@ def test_eight_move_stop_always_sets_both_motions():
 def test_idle_tree_does_not_tick_the_node_when_no_enemy(scenario, real_obs):
     params, static = scenario
     bt = tt.compile_fight_tree(tt.learning_tree(), params, static)
-    out = bt.tick(None, bt.init(), {**real_obs, "enemy_close": jnp.asarray(False)},
-                  jax.random.key(0))
+    out = jax.jit(bt.tick)(None, bt.init(), {**real_obs, "enemy_close": jnp.asarray(False)},
+                           jax.random.key(0))
     assert not bool(out.trace.learning[tt.FIGHT_NODE].ticked)
     assert int(out.command["forward"]) == KEEP
+
+
+@pytest.fixture(scope="module")
+def manual_tick(scenario):
+    """Figure 13's tick from the initial state, jitted once for every case below."""
+    bt = tt.compile_fight_tree(tt.manual_tree(), *scenario)
+    return jax.jit(lambda obs, key: bt.tick(None, bt.init(), obs, key))
 
 
 @pytest.mark.parametrize("distance, targeted, want", [
@@ -127,11 +151,9 @@ def test_idle_tree_does_not_tick_the_node_when_no_enemy(scenario, real_obs):
     # too close: back off
     (2.0, True, dict(look_at_enemy=False, forward=-1, strafe=KEEP, attack=KEEP)),
 ])
-def test_manual_tree_commands(scenario, real_obs, distance, targeted, want):
-    params, static = scenario
-    bt = tt.compile_fight_tree(tt.manual_tree(), params, static)
+def test_manual_tree_commands(manual_tick, real_obs, distance, targeted, want):
     obs = {**real_obs, "enemy_distance": jnp.float32(distance),
            "enemy_targeted": jnp.asarray(targeted), "enemy_close": jnp.asarray(True)}
-    out = bt.tick(None, bt.init(), obs, jax.random.key(0))
+    out = manual_tick(obs, jax.random.key(0))
     for k, v in want.items():
         assert out.command[k].item() == v, k
