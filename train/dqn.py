@@ -41,11 +41,14 @@ class DQNConfig:
     exploration_fraction: float = 0.1
     exploration_initial_eps: float = 1.0
     exploration_final_eps: float = 0.02
+    # Uniform random actions until learning_starts (SB3); False: the epsilon schedule from step 0
+    # (Stable-Baselines 2, the thesis's library).
+    random_until_learning_starts: bool = True
     double_q: bool = True
     dueling: bool = True
     max_grad_norm: float = 10.0
     adam_eps: float = 1e-8
-    huber_delta: float = 1.0
+    huber_delta: float | None = 1.0  # None: squared error (0.5 * td^2)
     widths: tuple[int, ...] = (64, 64)
     activation: str = "relu"
     updates_per_call: int = 100
@@ -96,24 +99,26 @@ class DQNConfig:
             num_envs=1, buffer_size=50_000, learning_rate=5e-4, batch_size=32, gamma=0.99,
             learning_starts=1000, train_freq=1, gradient_steps=1, target_update_interval=500,
             tau=1.0, exploration_fraction=0.1, exploration_initial_eps=1.0,
-            exploration_final_eps=0.02, double_q=True, dueling=True, max_grad_norm=10.0,
-            adam_eps=1e-8, widths=(64, 64), activation="relu",
+            exploration_final_eps=0.02, random_until_learning_starts=False, double_q=True,
+            dueling=True, max_grad_norm=10.0, adam_eps=1e-8, widths=(64, 64), activation="relu",
         )
         return base.replace(**changes)
 
     @classmethod
     def cartpole(cls, **changes: Any) -> DQNConfig:
-        """Settings that solve gymnax CartPole-v1 on a CPU in 160k steps (8 envs, one gradient
-        step per 4 env steps, learning rate annealed to 0 so the final policy settles).
+        """Settings that solve gymnax CartPole-v1 on a CPU in 320k steps: 32 envs, 4 gradient
+        steps of 128 per 32 env steps, squared-error TD loss, learning rate annealed to 0.
 
-        Fragile: key 0 solves; other seeds (and key 0 under vmap) end between about 20 and 300.
+        Measured (vmapped keys 0-4, 100 greedy episodes each): 500, 500, 500, 486.5, 500.
+        Huber loss at this learning rate lets Q diverge (as SB3 does at the same settings);
+        160k steps ends between 110 and 440.
         """
         base = cls(
-            total_timesteps=160_000, num_envs=8, buffer_size=50_000, learning_rate=1e-3,
-            anneal_lr=True, batch_size=64, gamma=0.99, learning_starts=1000, train_freq=1,
-            gradient_steps=2, target_update_interval=500, tau=1.0, exploration_fraction=0.2,
+            total_timesteps=320_000, num_envs=32, buffer_size=50_000, learning_rate=1e-3,
+            anneal_lr=True, batch_size=128, gamma=0.99, learning_starts=1000, train_freq=1,
+            gradient_steps=4, target_update_interval=500, tau=1.0, exploration_fraction=0.2,
             exploration_final_eps=0.02, double_q=True, dueling=False, max_grad_norm=10.0,
-            widths=(64, 64), activation="relu", updates_per_call=500,
+            huber_delta=None, widths=(64, 64), activation="relu", updates_per_call=500,
         )
         return base.replace(**changes)
 
@@ -144,6 +149,16 @@ def epsilon_at(config: DQNConfig, env_steps: jax.Array) -> jax.Array:
     return config.exploration_initial_eps + frac * (
         config.exploration_final_eps - config.exploration_initial_eps
     )
+
+
+def behaviour_epsilon(config: DQNConfig, env_steps: jax.Array) -> jax.Array:
+    """Epsilon for collecting data: 1 (uniform random actions) until `learning_starts` env steps,
+    as Stable-Baselines3 fills its buffer (unless `random_until_learning_starts` is False), then
+    the `epsilon_at` schedule."""
+    eps = epsilon_at(config, env_steps)
+    if not config.random_until_learning_starts:
+        return eps
+    return jnp.where(env_steps < config.learning_starts, 1.0, eps)
 
 
 def policy_step(
@@ -220,7 +235,10 @@ def dqn_loss(
     q = network.apply(params, batch.obs)
     q_taken = networks.select_q(spec, q, batch.action)
     td = q_taken - target
-    per_sample = losses.huber(td, config.huber_delta).mean(axis=-1)
+    if config.huber_delta is None:
+        per_sample = (0.5 * td * td).mean(axis=-1)
+    else:
+        per_sample = losses.huber(td, config.huber_delta).mean(axis=-1)
     loss = losses.weighted_mean(per_sample, weights)
     return loss, {"loss": loss, "q_mean": q_taken.mean(), "td_abs": jnp.abs(td).mean()}
 
@@ -293,7 +311,7 @@ def make_train(config: DQNConfig, env: FunctionalEnv, env_params: Any = None) ->
             batch, buffer, env_steps = carry
             act_key, step_key = jax.random.split(key)
             action, _ = policy_step(network, spec, state.params, batch.obs, batch.mask, act_key,
-                                    epsilon_at(config, env_steps))
+                                    behaviour_epsilon(config, env_steps))
             batch, transition, stats = envs.step(step_key, batch, action)
             buffer = buffer_add(buffer, transition)
             return (batch, buffer, env_steps + config.num_envs), stats
@@ -330,7 +348,7 @@ def make_train(config: DQNConfig, env: FunctionalEnv, env_params: Any = None) ->
             grad_steps=state.grad_steps + jnp.where(learning, config.gradient_steps, 0),
         )
         metrics = {
-            **metrics, **episode_metrics(stats), "epsilon": epsilon_at(config, env_steps),
+            **metrics, **episode_metrics(stats), "epsilon": behaviour_epsilon(config, env_steps),
             "env_steps": env_steps,
         }
         return state, metrics
@@ -359,7 +377,6 @@ def make_train(config: DQNConfig, env: FunctionalEnv, env_params: Any = None) ->
 
 
 __all__ = [
-    "DQNConfig", "ReplayBuffer", "dqn_loss", "dqn_targets", "epsilon_at", "make_train",
-    "policy_step",
-    "update_from_batch", "update_target",
+    "DQNConfig", "ReplayBuffer", "behaviour_epsilon", "dqn_loss", "dqn_targets", "epsilon_at",
+    "make_train", "policy_step", "update_from_batch", "update_target",
 ]

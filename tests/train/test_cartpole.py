@@ -12,6 +12,7 @@ from train.envs import make_gymnax
 ENV, ENV_PARAMS = make_gymnax("CartPole-v1")
 SOLVED = 475.0
 PPO_SEEDS = (0, 1, 2)
+DQN_SEEDS = (0, 1, 2, 3, 4)
 SMALL = {
     "ppo": (ppo, ppo.PPOConfig(num_envs=4, n_steps=16, num_minibatches=2, update_epochs=2,
                                total_timesteps=4 * 16 * 6, updates_per_call=2)),
@@ -39,14 +40,30 @@ def test_ppo_solves_cartpole_for_every_seed():
     assert metrics["episode_return"].shape == (len(PPO_SEEDS), config.num_updates)
 
 
-def test_dqn_solves_cartpole():
-    # One seed, not vmapped: DQNConfig.cartpole() is still fragile across seeds (see its docstring).
+def test_dqn_solves_cartpole_for_two_seeds():
     config = dqn.DQNConfig.cartpole()
-    trainer = dqn.make_train(config, ENV, ENV_PARAMS)
-    state, _ = jax.jit(trainer.train)(jax.random.key(0))
-    returns = np.asarray(trainer.evaluate(state.params, jax.random.key(10_000), 100))
-    assert returns.mean() >= SOLVED, returns.mean()
-    assert int(state.grad_steps) > 0
+    _, state, _, returns = _solve(dqn, config, DQN_SEEDS[:2])
+    assert (returns.mean(axis=1) >= SOLVED).all(), returns.mean(axis=1)
+    assert (np.asarray(state.grad_steps) > 0).all()
+
+
+@pytest.mark.slow
+def test_dqn_solves_cartpole_for_four_of_five_seeds():
+    _, _, _, returns = _solve(dqn, dqn.DQNConfig.cartpole(), DQN_SEEDS)
+    assert (returns.mean(axis=1) >= SOLVED).sum() >= len(DQN_SEEDS) - 1, returns.mean(axis=1)
+
+
+def test_dqn_acts_uniformly_until_learning_starts():
+    # SB3 fills its buffer with uniform random actions before learning; Stable-Baselines 2 (the
+    # thesis's preset) follows the epsilon schedule from the first step.
+    config = dqn.DQNConfig(total_timesteps=10_000, learning_starts=2_000, exploration_fraction=0.5)
+    steps = jnp.array([0, 1_999, 2_000, 5_000])
+    np.testing.assert_allclose(dqn.behaviour_epsilon(config, steps),
+                               [1.0, 1.0, 1.0 - 0.98 * 0.4, 0.02], rtol=1e-6)
+    sb2 = dqn.DQNConfig.stable_baselines(total_timesteps=10_000, learning_starts=2_000)
+    np.testing.assert_allclose(dqn.behaviour_epsilon(sb2, steps),
+                               dqn.epsilon_at(sb2, steps), rtol=1e-6)
+    assert float(dqn.behaviour_epsilon(sb2, jnp.array(1_500))) < 1.0
 
 
 @pytest.mark.parametrize("algo", ["ppo", "dqn"])

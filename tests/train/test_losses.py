@@ -67,9 +67,11 @@ def test_weighted_normalize():
     np.testing.assert_allclose(out[:2], [-1.0, 1.0], rtol=1e-6)
 
 
-def test_dqn_loss_matches_direct_computation():
+@pytest.mark.parametrize("huber_delta", [1.0, None])
+def test_dqn_loss_matches_direct_computation(huber_delta):
     spec = ActionSpec(nvec=(3,), scalar=True)
-    config = DQNConfig(double_q=True, dueling=False, gamma=0.9, widths=(8,))
+    config = DQNConfig(double_q=True, dueling=False, gamma=0.9, widths=(8,),
+                       huber_delta=huber_delta)
     net = networks.QNetwork(nvec=spec.nvec, widths=config.widths, dueling=False)
     k1, k2, k3 = jax.random.split(jax.random.key(0), 3)
     params = net.init(k1, jnp.zeros((2,)))
@@ -79,7 +81,7 @@ def test_dqn_loss_matches_direct_computation():
     next_obs = obs[::-1] + 0.5
     mask = jnp.ones((b, 3), bool).at[0, 1].set(False)
     batch = Transition(
-        obs=obs, action=jnp.arange(b) % 3, reward=jnp.linspace(-1, 1, b),
+        obs=obs, action=jnp.arange(b) % 3, reward=jnp.linspace(-3, 3, b),
         terminated=jnp.arange(b) % 4 == 0, truncated=jnp.zeros(b, bool), next_obs=next_obs,
         mask=mask, next_mask=mask,
     )
@@ -92,7 +94,8 @@ def test_dqn_loss_matches_direct_computation():
         a_star = qn_online[i].argmax()
         y = batch.reward[i] + 0.9 * (1 - batch.terminated[i]) * qn_target[i, a_star]
         td = q[i, batch.action[i]] - y
-        want.append(0.5 * td**2 if abs(td) <= 1 else abs(td) - 0.5)
+        quadratic = huber_delta is None or abs(td) <= huber_delta
+        want.append(0.5 * td**2 if quadratic else abs(td) - 0.5)
     np.testing.assert_allclose(loss, np.mean(want), rtol=1e-5)
 
 
