@@ -252,8 +252,9 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--worlds", type=_positive, default=None, help="worlds trained in parallel")
     p.add_argument("--episodes", type=int, default=None, help="evaluation missions (50)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--eval-mode", choices=("as_trained", "greedy"), default=None,
-                   help="how learned nodes act in evaluation (default as_trained)")
+    p.add_argument("--eval-mode", choices=("predict", "as_trained", "greedy"), default=None,
+                   help="how learned nodes act in evaluation (default predict: "
+                   "Stable-Baselines 2's, see Budget.eval_mode)")
     p.add_argument("--sim-defaults", action="store_true",
                    help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -302,8 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sim-defaults", action="store_true")
     p.add_argument("--json", action="store_true", help="also print the row as JSON")
-    p.add_argument("--eval-mode", choices=("as_trained", "greedy"), default="as_trained",
-                   help="how the learned node acts (default: as trained, see Budget.eval_mode)")
+    p.add_argument("--eval-mode", choices=("predict", "as_trained", "greedy"),
+                   default="predict",
+                   help="how the learned node acts (default predict, see Budget.eval_mode)")
     p.set_defaults(run=cmd_eval)
     return parser
 

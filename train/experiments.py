@@ -45,7 +45,7 @@ from train.tree_train import (
 )
 
 KINDS = ("dqn", "ppo", "manual", "random")
-EVAL_MODES = ("as_trained", "greedy")
+EVAL_MODES = ("predict", "as_trained", "greedy")
 
 
 class ExperimentError(ValueError):
@@ -177,10 +177,11 @@ class Budget:
 
     `total_steps` world ticks summed over `num_worlds` worlds (the thesis: 25 000 ticks of one
     world), then `eval_episodes` evaluation missions (the thesis: 50). `eval_mode` is how a
-    learned node acts in them: "as_trained" (DQN epsilon-greedy at its final epsilon, PPO
-    sampling from its policy: what Stable-Baselines' `predict` does by default, as the
-    thesis evaluated) or "greedy" (argmax; a deterministic policy can loop forever in a state
-    it never leaves, and does here: see README).
+    learned node acts in them: "predict" (the default: what Stable-Baselines 2's `predict` did
+    by default, as the thesis evaluated: DQN samples the softmax of its Q-values in reward
+    units, PPO samples its policy), "as_trained" (DQN epsilon-greedy at its final epsilon, PPO
+    sampling) or "greedy" (argmax; a deterministic policy can lock into a state it never
+    leaves, and a 5 obs DQN policy does here: see README).
     """
 
     total_steps: int = 2_000_000
@@ -190,7 +191,7 @@ class Budget:
     updates_per_call: int = 8
     eval_episodes: int = 50
     pool_size: int = 256
-    eval_mode: str = "as_trained"
+    eval_mode: str = "predict"
 
     def __post_init__(self) -> None:
         for f in ("total_steps", "num_worlds", "dqn_rollout_steps", "ppo_rollout_steps",
@@ -215,12 +216,13 @@ class Budget:
 BUDGETS: dict[str, Budget] = {
     "full": Budget(),
     "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
-    "demo": Budget(total_steps=1_048_576, num_worlds=256),
+    "demo": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
     "tiny": Budget(total_steps=4096, num_worlds=16, dqn_rollout_steps=4, ppo_rollout_steps=8,
                    updates_per_call=4, eval_episodes=4, pool_size=16),
 }
-"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'demo' (`jaxbt demo`): 1M;
-'quick': 262k; 'tiny': for tests."""
+"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'quick' and 'demo' (`jaxbt
+demo`): 262k over 128 worlds (10x the thesis; one DQN row is a few minutes on 2 cores,
+compilation included); 'tiny': for tests."""
 
 
 def budget_of(budget: str | Budget) -> Budget:
@@ -231,13 +233,24 @@ def budget_of(budget: str | Budget) -> Budget:
     return BUDGETS[budget]
 
 
+DQN_REWARD_SCALE = 0.01
+"""DQN nodes learn from Table 2's reward times this (kill/death +-1000 -> +-10, a damage point
+10 -> 0.1), so TD errors sit around the Huber loss's knee (1) instead of in its linear tail."""
+
+DQN_REPLAY_RATIO = 2
+"""Sampled transitions per collected one: `gradient_steps * batch_size = ratio * chunk`."""
+
+
 def dqn_algorithm(budget: Budget) -> DQNConfig:
-    """DQN for many worlds: the thesis's 64-64 MLP, a larger replay and batch, a few gradient
-    steps per rollout chunk, exploration decayed over the first 20% of the run."""
+    """DQN for many worlds: the thesis's 64-64 MLP, a larger replay and batch, gradient steps
+    per rollout chunk growing with the chunk (`DQN_REPLAY_RATIO`), exploration decayed over the
+    first 20% of the run and the learning rate annealed to 0, so the final policy settles."""
     chunk = budget.num_worlds * budget.dqn_rollout_steps
+    batch = 256
     return DQNConfig(
-        buffer_size=max(200_000, chunk), batch_size=256, learning_rate=5e-4, gamma=0.99,
-        learning_starts=min(10_000, max(budget.total_steps // 10, 1)), gradient_steps=4,
+        buffer_size=max(200_000, chunk), batch_size=batch, learning_rate=5e-4, anneal_lr=True,
+        gamma=0.99, learning_starts=min(10_000, max(budget.total_steps // 10, 1)),
+        gradient_steps=max(4, DQN_REPLAY_RATIO * chunk // batch),
         target_update_interval=max(10 * chunk, 1000), exploration_fraction=0.2,
         exploration_final_eps=0.02, double_q=True, dueling=True, widths=(64, 64),
         total_timesteps=budget.total_steps, num_envs=budget.num_worlds,
@@ -265,7 +278,9 @@ def learning_setup(config: Configuration, budget: str | Budget,
     algorithm = dqn_algorithm(budget) if config.kind == "dqn" else ppo_algorithm(budget)
     return TreeLearningSetup(
         tree=config.tree(), env=worlds or exp1_worlds(),
-        learners={tt.FIGHT_NODE: NodeLearner(algorithm, reward=fight_reward)},
+        learners={tt.FIGHT_NODE: NodeLearner(
+            algorithm, reward=fight_reward,
+            reward_scale=DQN_REWARD_SCALE if config.kind == "dqn" else 1.0)},
         config=budget.tree_config(config.kind), mission_reward=fight_reward)
 
 
@@ -339,22 +354,30 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
                                _curve(result.history), result.params, result.trainer)
 
 
-def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "as_trained"
+def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "predict"
                       ) -> dict[str, Any]:
     """The tick parameters a trained tree is evaluated with (see `Budget.eval_mode`)."""
     if mode == "greedy":
         return trainer.greedy_params(params)
-    if mode != "as_trained":
+    if mode not in EVAL_MODES:
         raise ExperimentError(f"eval mode must be one of {EVAL_MODES}, got {mode!r}")
-    explore = {}
+    explore, temperature = {}, {}
     for name, bound in trainer.learners.items():
-        cfg = bound.config
-        explore[name] = cfg.exploration_final_eps if bound.learner.kind == "dqn" else 1.0
-    return trainer.act_params(params, explore)
+        if bound.learner.kind == "ppo":
+            explore[name] = 1.0
+        elif mode == "predict":
+            temperature[name] = PREDICT_TEMPERATURE
+        else:
+            explore[name] = bound.config.exploration_final_eps
+    return trainer.act_params(params, explore, temperature)
+
+
+PREDICT_TEMPERATURE = 1.0
+"""Stable-Baselines 2's DQN `predict(deterministic=False)`: softmax of the raw Q-values."""
 
 
 def evaluate_policy(trainer: TreeTrainer, params: Mapping[str, Any], n_episodes: int,
-                    key: jax.Array, mode: str = "as_trained") -> EvalResult:
+                    key: jax.Array, mode: str = "predict") -> EvalResult:
     """Evaluate a trained tree over `n_episodes` missions with Table 2's reward."""
     return evaluate_tree(trainer.tree, evaluation_params(trainer, params, mode),
                          trainer.setup.env, fight_reward, n_episodes, key)
@@ -442,8 +465,10 @@ def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
 
 
 __all__ = [
-    "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "EVAL_MODES", "EXP1",
-    "EXP1_OVERRIDES", "EXPERIMENTS", "ExperimentError", "THESIS_MEAN_REWARD", "budget_of",
+    "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "DQN_REPLAY_RATIO",
+    "DQN_REWARD_SCALE", "EVAL_MODES", "EXP1",
+    "EXP1_OVERRIDES", "EXPERIMENTS", "ExperimentError", "PREDICT_TEMPERATURE",
+    "THESIS_MEAN_REWARD", "budget_of",
     "configuration", "dqn_algorithm", "evaluate_fixed", "evaluate_policy", "evaluation_params",
     "exp1_worlds", "experiment_configurations", "learning_setup", "load_policy", "ppo_algorithm",
     "replace_budget", "run_configurations", "run_experiment", "save_policy", "train_configuration",

@@ -3,6 +3,10 @@
 
 Inside the tick a learning node's policy reads `params[node.name]`, which during training is
 `{"net": network parameters, "explore": f32}`: DQN's epsilon, or for PPO 1 (sample) / 0 (greedy).
+A DQN node's parameters may also hold `"temperature"` (f32, in the reward's own units): it then
+samples from the softmax of its Q-values over that temperature instead of acting
+epsilon-greedily (Stable-Baselines 2's DQN `predict(deterministic=False)` at temperature 1,
+how the thesis evaluated its DQN nodes).
 """
 
 from __future__ import annotations
@@ -139,7 +143,12 @@ class BoundLearner:
         """The policy the tick calls: `(params, obs_vec, mask, key) -> (action, extras)`."""
         network, spec = self.network, self.spec
         if self.learner.kind == "dqn":
+            scale = float(self.learner.reward_scale)
+
             def dqn_policy(p, obs, mask, key):
+                if "temperature" in p:  # Q-values back in reward units, then a softmax sample
+                    q = network.apply(p["net"], obs) / (scale * p["temperature"])
+                    return networks.sample_action(key, spec, networks.apply_mask(q, mask)), {}
                 action, _ = dqn.policy_step(network, spec, p["net"], obs, mask, key, p["explore"])
                 return action, {}
 
@@ -163,8 +172,17 @@ class BoundLearner:
             return jnp.asarray(dqn.epsilon_at(self.config, env_steps), jnp.float32)
         return jnp.ones((), jnp.float32)
 
-    def act_params(self, net_params: Any, explore: Any = 0.0) -> dict[str, Any]:
-        return {"net": net_params, "explore": jnp.asarray(explore, jnp.float32)}
+    def act_params(self, net_params: Any, explore: Any = 0.0, temperature: Any = None
+                   ) -> dict[str, Any]:
+        """The node's tick parameters; `temperature` (DQN only) switches it to softmax
+        sampling over its Q-values in reward units."""
+        params = {"net": net_params, "explore": jnp.asarray(explore, jnp.float32)}
+        if temperature is not None:
+            if self.learner.kind != "dqn":
+                raise NodeLearnerError(f"learning node {self.name!r}: a softmax temperature "
+                                       "is for DQN nodes (PPO samples its own policy)")
+            params["temperature"] = jnp.asarray(temperature, jnp.float32)
+        return params
 
     # ------------------------------------------------------------ state
 

@@ -163,12 +163,13 @@ class TreeTrainer:
 
     # ------------------------------------------------------------ parameters for the tick
 
-    def act_params(self, params: Mapping[str, Any], explore: Mapping[str, Any] | None = None
-                   ) -> dict[str, Any]:
+    def act_params(self, params: Mapping[str, Any], explore: Mapping[str, Any] | None = None,
+                   temperature: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """What `tree.tick` takes as `params`: per learner `{"net", "explore"}`; explore
-        defaults to 0 (greedy)."""
-        explore = explore or {}
-        return {name: b.act_params(params[name], explore.get(name, 0.0))
+        defaults to 0 (greedy); a DQN node named in `temperature` samples a softmax of its
+        Q-values (see `train.tree_learners`)."""
+        explore, temperature = explore or {}, temperature or {}
+        return {name: b.act_params(params[name], explore.get(name, 0.0), temperature.get(name))
                 for name, b in self.learners.items()}
 
     def greedy_params(self, params: Mapping[str, Any]) -> dict[str, Any]:

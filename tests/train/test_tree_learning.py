@@ -197,3 +197,33 @@ def test_reward_scale_learns_from_scaled_rewards(algorithm):
 def test_bad_reward_scale_is_refused():
     with pytest.raises(ValueError, match="reward_scale"):
         NodeLearner(DQN, tp.hit_reward, reward_scale=0.0)
+
+
+def test_dqn_temperature_samples_the_softmax_of_q_in_reward_units():
+    """With a temperature, a DQN node (reward_scale 0.5) picks action a with probability
+    softmax(Q / (0.5 * T))[a]; a masked action never."""
+    trainer = make_tree_trainer(TreeLearningSetup(
+        tp.side_tree("S"), WORLD, {"S": NodeLearner(DQN, tp.hit_reward, reward_scale=0.5)},
+        CONFIG))
+    bound = trainer.learners["S"]
+    net = bound.init_params(jax.random.key(3))
+    obs = jnp.linspace(-1.0, 1.0, bound.obs_size)
+    q = np.asarray(bound.network.apply(net, obs), np.float64)
+    policy = bound.policy()
+    params = bound.act_params(net, 0.0, temperature=0.02)
+    n_actions = bound.nvec[0]
+    mask = jnp.ones((n_actions,), bool)
+    keys = jax.random.split(jax.random.key(4), 20_000)
+    picks = np.asarray(jax.jit(jax.vmap(lambda k: policy(params, obs, mask, k)[0]))(keys))
+    logits = q / (0.5 * 0.02)
+    expected = np.exp(logits - logits.max())
+    expected /= expected.sum()
+    freq = np.bincount(picks, minlength=n_actions) / len(picks)
+    np.testing.assert_allclose(freq, expected, atol=0.015)
+    masked = mask.at[int(np.argmax(q))].set(False)
+    picks = np.asarray(jax.jit(jax.vmap(lambda k: policy(params, obs, masked, k)[0]))(keys[:500]))
+    assert not (picks == int(np.argmax(q))).any()
+    with pytest.raises(ValueError, match="temperature"):
+        make_tree_trainer(TreeLearningSetup(
+            tp.side_tree("S"), WORLD, {"S": NodeLearner(PPO, tp.hit_reward)},
+            CONFIG)).learners["S"].act_params(net, 1.0, temperature=1.0)
