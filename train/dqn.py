@@ -109,7 +109,8 @@ class DQNConfig:
         """Settings that solve gymnax CartPole-v1 on a CPU in 320k steps: 32 envs, 4 gradient
         steps of 128 per 32 env steps, squared-error TD loss, learning rate annealed to 0.
 
-        Measured (vmapped keys 0-4, 100 greedy episodes each): 500, 500, 500, 486.5, 500.
+        Measured, 100 greedy episodes each: keys `jax.random.key(0..4)` vmapped 224, 500, 500,
+        500, 481; keys `split(key(0), 5)` 500, 500, 500, 486.5, 500 (9 of 10 solve).
         Huber loss at this learning rate lets Q diverge (as SB3 does at the same settings);
         160k steps ends between 110 and 440.
         """
