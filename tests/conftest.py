@@ -1,4 +1,5 @@
-"""Shared test setup: a persistent JAX compilation cache and the --slow option."""
+"""Shared test setup: a persistent JAX compilation cache, the --slow option, and the xdist
+scheduler that balances `--dist loadfile` (tests/_schedule.py)."""
 
 import os
 from pathlib import Path
@@ -20,3 +21,13 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config: pytest.Config, log):  # noqa: ANN001, ANN201
+    """Under `--dist loadfile`: costliest units first, one unit per notebook."""
+    if config.getoption("dist") != "loadfile":
+        return None
+    from _schedule import CostlyFirstScheduling
+
+    return CostlyFirstScheduling(config, log)
