@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,6 +80,21 @@ SB3_PPO_DEFAULTS = dict(
     vf_coef=0.5,
     max_grad_norm=0.5,
 )
+# PureJaxRL's CartPole PPO shape (8 envs, 128 steps, 4 epochs of 4 minibatches, 64-64 tanh),
+# written as SB3 arguments so both libraries run exactly it (constant learning rate in both).
+PUREJAX_PPO = dict(
+    learning_rate=2.5e-4,
+    n_steps=128,
+    batch_size=256,
+    n_epochs=4,
+    gamma=0.99,
+    gae_lambda=0.95,
+    clip_range=0.2,
+    ent_coef=0.01,
+    vf_coef=0.5,
+    max_grad_norm=0.5,
+)
+PPO_SETTINGS = {"128x4x4": PUREJAX_PPO, "sb3_defaults": SB3_PPO_DEFAULTS}
 # rl-baselines3-zoo hyperparams/dqn.yml, CartPole-v1 (n_timesteps 5e4).
 ZOO_DQN = dict(
     learning_rate=2.3e-3,
@@ -105,10 +121,10 @@ ZOO_PPO = dict(
 ZOO_PPO_LR, ZOO_PPO_CLIP = 1e-3, 0.2
 
 
-def ours_ppo_same(steps: int):
+def ours_ppo_same(steps: int, d: dict = SB3_PPO_DEFAULTS):
+    """Our PPOConfig at SB3-style settings `d` with 8 environments."""
     from train.ppo import PPOConfig
 
-    d = SB3_PPO_DEFAULTS
     rollout = 8 * d["n_steps"]
     return PPOConfig(
         total_timesteps=steps,
@@ -274,6 +290,7 @@ def profile_ours(quick: bool) -> dict[str, Any]:
     128 gradient steps; FLOPs from the MLP sizes, cross-checked with XLA's count of one step."""
     import jax
     import jax.numpy as jnp
+    import optax
 
     from train import dqn, ppo
     from train.envs import ActionSpec
@@ -281,7 +298,7 @@ def profile_ours(quick: bool) -> dict[str, Any]:
 
     env, params = cartpole()
     spec = ActionSpec.from_space(env.action_space(params))
-    repeats = 2 if quick else 7
+    repeats = 5 if quick else 9
     out: dict[str, Any] = {}
 
     def transitions(key, shape):
@@ -300,13 +317,20 @@ def profile_ours(quick: bool) -> dict[str, Any]:
             mask,
         )
 
-    ppo_configs = {"ppo_sb3_defaults": ours_ppo_same(8 * 2048)}
-    if not quick:
-        ppo_configs["ppo_128x4x4"] = ours_ppo_same(8 * 2048).replace(
-            n_steps=128, num_minibatches=4, update_epochs=4, total_timesteps=8 * 128
-        )
-    for name, config in ppo_configs.items():
+    ppo_configs = {
+        "ppo_128x4x4": ours_ppo_same(8 * 128, PUREJAX_PPO),
+        "ppo_sb3_defaults": ours_ppo_same(8 * 2048),
+    }
+    variants = [
+        (name, config, flat)
+        for name, config in ppo_configs.items()
+        for flat in (False, True)
+    ]
+    runs: dict[str, tuple[Any, Any]] = {}
+    for name, config, flat in variants:
         network, tx = ppo.make_network(config, spec), ppo.make_optimizer(config)
+        if flat:  # one concatenated parameter vector for clipping and Adam
+            tx, name = optax.flatten(tx), f"{name}_flat_adam"
         net = network.init(jax.random.key(0), jnp.zeros(4))
         opt = tx.init(net)
         tr = transitions(jax.random.key(1), (config.n_steps, config.num_envs))
@@ -318,12 +342,15 @@ def profile_ours(quick: bool) -> dict[str, Any]:
 
         fn = jax.jit(update)
         jax.block_until_ready(fn(net, opt, rollout, jax.random.key(2)))
-        seconds = _report.median_seconds(
-            lambda fn=fn, net=net, opt=opt, rollout=rollout: jax.block_until_ready(
-                fn(net, opt, rollout, jax.random.key(2))
-            ),
-            repeats,
-        )
+        runs[name] = (config, lambda fn=fn, net=net, opt=opt, rollout=rollout: (
+            jax.block_until_ready(fn(net, opt, rollout, jax.random.key(2)))))
+    # Variants take turns, so that a change in the machine's load hits each of them alike.
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, (_, call) in runs.items():
+            times[name].append(_report.median_seconds(call, 1))
+    for name, (config, _) in runs.items():
+        seconds = float(np.median(times[name]))
         grad_steps = config.update_epochs * config.num_minibatches
         flops = grad_steps * config.minibatch_size * ppo_flops_per_sample_step()
         out[name] = {
@@ -427,25 +454,27 @@ def _threshold_callback(check_every: int, clock: dict):
             t = time.perf_counter()
             mean = _evaluate(self.model, eval_env, CHECK_EPISODES)
             clock["paused"] += time.perf_counter() - t
+            elapsed = time.perf_counter() - clock["start"] - clock["paused"]
             if mean >= TARGET:
-                clock["reached"] = time.perf_counter() - clock["start"] - clock["paused"]
+                clock["reached"] = elapsed
                 clock["steps"] = self.num_timesteps
                 return False
-            return True
+            return elapsed < clock.get("deadline", float("inf"))
 
     return StopAt475()
 
 
 def peer_model(lib: str, algo: str, settings: str, seed: int = 0):
-    """A fresh SB3 or sbx model of CartPole-v1 with the named settings ("same" or "best")."""
+    """A fresh SB3 or sbx model of CartPole-v1: PPO at one of `PPO_SETTINGS` or "best" (rl-zoo),
+    DQN at the rl-zoo settings (the same for "same" and "best")."""
     from stable_baselines3.common.env_util import make_vec_env
 
     module, _ = peer_module(lib)
     extra = {"device": "cpu"} if lib == "sb3" else {}
     if algo == "ppo":
         env = make_vec_env("CartPole-v1", n_envs=8, seed=seed)
-        if settings == "same":
-            kwargs = dict(SB3_PPO_DEFAULTS)
+        if settings in PPO_SETTINGS:
+            kwargs = dict(PPO_SETTINGS[settings])
         else:
             kwargs = dict(
                 ZOO_PPO,
@@ -465,13 +494,13 @@ def peer_model(lib: str, algo: str, settings: str, seed: int = 0):
     )
 
 
-def peer_throughput(lib: str, algo: str, steps: int, warmup_steps: int) -> Result:
+def peer_throughput(lib: str, algo: str, settings: str, steps: int, warmup_steps: int) -> Result:
     """Time a fresh model's run of `steps`; for sbx, after a throwaway model compiled its jits."""
     start = time.perf_counter()
     if lib == "sbx":
-        peer_model(lib, algo, "same", seed=1).learn(warmup_steps)
+        peer_model(lib, algo, settings, seed=1).learn(warmup_steps)
     warm = time.perf_counter() - start
-    model = peer_model(lib, algo, "same")
+    model = peer_model(lib, algo, settings)
     t = time.perf_counter()
     model.learn(steps)
     train_s = time.perf_counter() - t
@@ -480,13 +509,26 @@ def peer_throughput(lib: str, algo: str, steps: int, warmup_steps: int) -> Resul
     return res
 
 
-def peer_to_target(lib: str, algo: str, budget: int, check_every: int) -> Result:
-    clock = {"start": time.perf_counter(), "paused": 0.0, "reached": None, "steps": None}
+def peer_to_target(
+    lib: str, algo: str, budget: int, check_every: int, time_budget: float
+) -> Result:
+    """Train at the best settings until 475, or until both the library's usual step budget and
+    `time_budget` seconds (evaluations excluded) are spent: past the step budget, training
+    continues in further `learn` calls of `budget` steps (SB3 restarts its schedules there)."""
+    clock = {"start": time.perf_counter(), "paused": 0.0, "reached": None, "steps": None,
+             "deadline": float("inf")}
     model = peer_model(lib, algo, "best")
-    model.learn(budget, callback=_threshold_callback(check_every, clock))
+    callback = _threshold_callback(check_every, clock)
+    first = True
+    while clock["reached"] is None:
+        model.learn(budget, callback=callback, reset_num_timesteps=first)
+        first, clock["deadline"] = False, time_budget
+        if time.perf_counter() - clock["start"] - clock["paused"] >= time_budget:
+            break
     res = Result(steps=int(model.num_timesteps))
     res.wall_s = time.perf_counter() - clock["start"] - clock["paused"]
     res.seconds_to_475, res.steps_to_475 = clock["reached"], clock["steps"]
+    res.notes.append(f"time budget {time_budget:.0f} s")
     res.eval_return = _evaluate(model, _eval_env(FINAL_EPISODES), FINAL_EPISODES)
     return res
 
@@ -506,34 +548,41 @@ def markdown(
     lines = [
         "## Training: PPO and DQN on CartPole-v1 beside Stable-Baselines3 and sbx",
         "",
-        "(a) Same hyperparameters: SB3's PPO defaults with 8 envs (n_steps 2048, 10 epochs of "
-        "minibatch 64, 64-64 tanh) and the rl-zoo DQN settings (256-256 ReLU, 128 gradient steps "
-        "of 64 every 256 env steps). Env steps/s over a fresh run, compilation excluded "
-        "(it is in `wall s`).",
+        "(a) Same hyperparameters, each library at exactly these settings. PPO `128x4x4`: "
+        "PureJaxRL's shape, 8 envs x 128 steps, 4 epochs of 4 minibatches of 256, 64-64 tanh, "
+        "lr 2.5e-4, clip 0.2, GAE 0.95, ent 0.01. PPO `sb3_defaults`: SB3's defaults with 8 envs "
+        "(n_steps 2048, 10 epochs of minibatch 64: 2,560 serial Adam steps per 16,384 env steps). "
+        "DQN `zoo`: rl-zoo CartPole (256-256 ReLU, 128 gradient steps of 64 every 256 env steps). "
+        "Env steps/s over a fresh run, compilation excluded (it is in `wall s`).",
         "",
-        "| run | env steps | steps/s | wall s (incl. compile) | compile/warm-up s | "
+        "| run | settings | env steps | steps/s | wall s (incl. compile) | compile/warm-up s | "
         "update GFLOP/s | eval return |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in same.items():
         lines.append(
-            f"| {name} | {r.steps} | {fmt(r.steps_per_s)} | {fmt(r.wall_s)} | "
-            f"{fmt(round(r.compile_s, 2))} | {fmt(r.gflops)} | {fmt(r.eval_return)} |"
+            f"| {name} | {r.notes[0] if r.notes else ''} | {r.steps} | {fmt(r.steps_per_s)} | "
+            f"{fmt(r.wall_s)} | {fmt(round(r.compile_s, 2))} | {fmt(r.gflops)} | "
+            f"{fmt(r.eval_return)} |"
         )
     lines += [
         "",
         f"(b) Best known settings, time to a greedy mean return of {TARGET:g} over "
         f"{CHECK_EPISODES} episodes (evaluation off the clock; compilation on it). Ours: "
-        "`PPOConfig.cartpole()`, `DQNConfig.cartpole()`; SB3/sbx: rl-zoo CartPole-v1. "
-        f"Budgets: {budgets}. Eval return: {FINAL_EPISODES} greedy episodes after training.",
+        "`PPOConfig.cartpole()`, `DQNConfig.cartpole()`, seed 0, `cold` = empty compilation "
+        "cache, `warm` = the same run again in a fresh trainer with the persistent XLA cache "
+        "filled by the cold run (tracing and lowering still on the clock). SB3/sbx: rl-zoo "
+        "CartPole-v1, run past their usual step budget until the time budget when 475 is not "
+        f"reached. Budgets: {budgets}. Eval return: {FINAL_EPISODES} greedy episodes after "
+        "training.",
         "",
-        "| run | seconds to 475 | env steps to 475 | env steps run | wall s | eval return |",
-        "|---|---|---|---|---|---|",
+        "| run | seconds to 475 | env steps to 475 | env steps run | wall s | eval return | note |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, r in best.items():
         lines.append(
             f"| {name} | {fmt(r.seconds_to_475)} | {fmt(r.steps_to_475)} | {r.steps} | "
-            f"{fmt(r.wall_s)} | {fmt(r.eval_return)} |"
+            f"{fmt(r.wall_s)} | {fmt(r.eval_return)} | {'; '.join(r.notes)} |"
         )
     lines += [
         "",
@@ -567,38 +616,54 @@ def markdown(
 
 def ratio_text(same: dict, best: dict) -> str:
     parts = []
-    for algo, goal in (("ppo", 50), ("dqn", 3)):
-        ours, peer = same.get(algo), same.get(f"sb3_{algo}")
+    for ours_key, peer_key, goal in (
+        ("ppo", "sb3_ppo", 50),
+        ("ppo_sb3_defaults", "sb3_ppo_sb3_defaults", 50),
+        ("dqn", "sb3_dqn", 3),
+    ):
+        ours, peer = same.get(ours_key), same.get(peer_key)
         if ours and peer:
             parts.append(
-                f"{algo} steps/s vs SB3 = {ours.steps_per_s / peer.steps_per_s:.1f}x "
+                f"{ours_key} steps/s vs SB3 = {ours.steps_per_s / peer.steps_per_s:.1f}x "
                 f"(target >= {goal}x)"
             )
     for algo in ("ppo", "dqn"):
-        ours, peer = best.get(algo), best.get(f"sb3_{algo}")
-        if ours and peer:
-            if ours.seconds_to_475 and peer.seconds_to_475:
-                parts.append(
-                    f"{algo} time to 475: SB3 / ours = "
-                    f"{peer.seconds_to_475 / ours.seconds_to_475:.1f}x (target >= 20x)"
-                )
-            else:
-                parts.append(
-                    f"{algo} time to 475: ours {fmt(ours.seconds_to_475)} s, "
-                    f"SB3 {fmt(peer.seconds_to_475)} s (target >= 20x shorter)"
-                )
+        ours, peer = best.get(f"{algo}_cold"), best.get(f"sb3_{algo}")
+        if not (ours and peer):
+            continue
+        warm = best.get(f"{algo}_warm")
+        if ours.seconds_to_475 and peer.seconds_to_475:
+            text = (f"{algo} time to 475: SB3 / ours(cold) = "
+                    f"{peer.seconds_to_475 / ours.seconds_to_475:.1f}x")
+            if warm and warm.seconds_to_475:
+                text += f", SB3 / ours(warm) = {peer.seconds_to_475 / warm.seconds_to_475:.1f}x"
+            parts.append(text + " (target >= 20x)")
+        elif ours.seconds_to_475:
+            parts.append(
+                f"{algo} time to 475: ours(cold) {fmt(ours.seconds_to_475)} s, SB3 not within "
+                f"{fmt(peer.wall_s)} s = {peer.wall_s / ours.seconds_to_475:.1f}x ours (a lower "
+                "bound on the ratio; target >= 20x)"
+            )
+        else:
+            parts.append(f"{algo} time to 475: ours not reached (target >= 20x shorter)")
     return "; ".join(parts)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps, under a minute")
+    parser.add_argument("--peer-time-cap", type=float, default=300.0,
+                        help="full mode: most seconds a peer gets to reach 475 (its budget is "
+                             "min(this, max(20x our time, its usual step budget's time)))")
     args = parser.parse_args()
     quick = args.quick
 
     import jax
 
-    jax.config.update("jax_enable_compilation_cache", False)  # compile times must be real
+    cache_dir = tempfile.mkdtemp(prefix="jaxbt_train_bench_cache_")
+    # An empty persistent cache: the first (cold) compiles are real and fill it for the warm runs.
+    jax.config.update("jax_compilation_cache_dir", cache_dir)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     try:
         import torch
 
@@ -624,67 +689,101 @@ def main() -> None:
         "ours_ppo": ppo.PPOConfig.cartpole().total_timesteps,
         "ours_dqn": dqn.DQNConfig.cartpole().total_timesteps,
         "peer_ppo": 100_000,
-        "peer_dqn": 100_000,
+        "peer_dqn": 50_000,
     }
-    log("(b) ours ppo")
-    best["ppo"] = ours_to_target(ppo.make_train, ppo.PPOConfig.cartpole(), eval_every_updates=5)
-    log(f"(b) ours ppo done: {best['ppo']}")
+    algos = {"ppo": (ppo.make_train, ppo.PPOConfig.cartpole(), 5)}
     if quick:
         notes.append("--quick: DQN's and the peers' time to 475 not run (null).")
     else:
         dqn_best = dqn.DQNConfig.cartpole()
-        best["dqn"] = ours_to_target(dqn.make_train, dqn_best, dqn_best.updates_per_call)
-        for lib in libs:
-            log(f"(b) {lib}")
-            best[f"{lib}_ppo"] = peer_to_target(lib, "ppo", budgets["peer_ppo"], 4096)
-            best[f"{lib}_dqn"] = peer_to_target(lib, "dqn", budgets["peer_dqn"], 2048)
+        algos["dqn"] = (dqn.make_train, dqn_best, dqn_best.updates_per_call)
+    for algo, (make_train, config, every) in algos.items():
+        for cache in ("cold", "warm"):
+            log(f"(b) ours {algo} {cache}")
+            best[f"{algo}_{cache}"] = ours_to_target(make_train, config, every)
+    if not quick:
+        for algo, check_every in (("ppo", 4096), ("dqn", 2048)):
+            ours_s = best[f"{algo}_cold"].seconds_to_475 or best[f"{algo}_cold"].wall_s
+            time_budget = min(args.peer_time_cap, 20 * ours_s)
+            budgets[f"peer_{algo}_seconds"] = round(time_budget, 1)
+            for lib in libs[:1]:
+                log(f"(b) {lib} {algo}, time budget {time_budget:.0f} s")
+                best[f"{lib}_{algo}"] = peer_to_target(
+                    lib, algo, budgets[f"peer_{algo}"], check_every, time_budget
+                )
+        if len(libs) > 1:
+            notes.append(f"{', '.join(libs[1:])}: time to 475 not run (keeps the full run "
+                         "under 10 minutes).")
 
     # (a) same hyperparameters.
-    ppo_steps = 8 * 2048 * (1 if quick else 3)
+    ppo_runs = {"128x4x4": 8 * 128 * (16 if quick else 48),
+                "sb3_defaults": 8 * 2048 * (1 if quick else 3)}
     dqn_steps = 256 * (8 if quick else 40)
     same: dict[str, Result] = {}
     log(f"(b) done: {best}; (a) ours")
-    same["ppo"] = ours_throughput(ppo.make_train, ours_ppo_same(ppo_steps), 1 if quick else 3)
+    for settings, steps in ppo_runs.items():
+        name = "ppo" if settings == "128x4x4" else f"ppo_{settings}"
+        config = ours_ppo_same(steps, PPO_SETTINGS[settings])
+        same[name] = ours_throughput(ppo.make_train, config, 1 if quick else 3)
+        same[name].notes.append(settings)
     same["dqn"] = ours_throughput(dqn.make_train, ours_dqn_same(dqn_steps), 1 if quick else 3)
+    same["dqn"].notes.append("zoo")
     for lib in libs:
         log(f"(a) {lib}; so far {same}")
-        same[f"{lib}_ppo"] = peer_throughput(lib, "ppo", ppo_steps, warmup_steps=8 * 2048)
-        same[f"{lib}_dqn"] = peer_throughput(lib, "dqn", dqn_steps, warmup_steps=1024 + 256)
-    for name, r in same.items():
-        if name.endswith("ppo"):
-            rollouts = r.steps / (8 * 2048)
-            flops = rollouts * 10 * 8 * 2048 * ppo_flops_per_sample_step()
+        for settings, steps in ppo_runs.items():
+            if lib == "sbx" and quick and settings != "128x4x4":
+                continue
+            name = f"{lib}_ppo" if settings == "128x4x4" else f"{lib}_ppo_{settings}"
+            same[name] = peer_throughput(lib, "ppo", settings, steps, warmup_steps=8 * 2048)
+            same[name].notes.append(settings)
+        same[f"{lib}_dqn"] = peer_throughput(lib, "dqn", "zoo", dqn_steps,
+                                             warmup_steps=1024 + 256)
+        same[f"{lib}_dqn"].notes.append("zoo")
+    if quick and "sbx" in libs:
+        notes.append("--quick: sbx at sb3_defaults not run.")
+    for r in same.values():
+        if r.notes[0] in PPO_SETTINGS:
+            # every sample of a rollout goes through n_epochs forward+backward passes
+            flops = r.steps * PPO_SETTINGS[r.notes[0]]["n_epochs"] * ppo_flops_per_sample_step()
         else:
             learning = max(r.steps - ZOO_DQN["learning_starts"], 0) // 256
             flops = learning * 128 * dqn_flops_per_grad_step(64)
         r.gflops = flops / r.train_s / 1e9
 
     log(f"(a) done: {same}; profile")
+    if hasattr(os, "getloadavg"):
+        notes.append(f"Load average at the end of (a): {os.getloadavg()[0]:.1f} on "
+                     f"{os.cpu_count()} cores (ratios are taken within this one process).")
     profile = profile_ours(quick)
     peak = cpu_peak_gflops()
     _report.write_section("train", markdown(same, best, profile, peak, budgets, notes))
 
-    keys = ["ppo", "dqn"] + [f"{lib}_{a}" for lib in libs for a in ("ppo", "dqn")]
+    keys = list(same)
     for lib in ("sb3",):
-        if lib not in libs:
-            keys += [f"{lib}_ppo", f"{lib}_dqn"]
+        for k in (f"{lib}_ppo", f"{lib}_dqn"):
+            if k not in keys:
+                keys.append(k)
 
     def get(table, key, attr):
         r = table.get(key)
         value = None if r is None else getattr(r, attr)
         return None if value is None or not np.isfinite(value) else round(float(value), 3)
 
+    def best_key(k):
+        return f"{k}_cold" if k in ("ppo", "dqn") else k
+
     result = {
         "bench": "train",
         "steps_per_s": {k: get(same, k, "steps_per_s") for k in keys},
         # From the best-settings runs (b); where (b) was not run (--quick), from the runs of (a).
         "eval_return": {
-            k: get(best, k, "eval_return") if k in best else get(same, k, "eval_return")
+            k: get(best, best_key(k), "eval_return") if best_key(k) in best
+            else get(same, k, "eval_return")
             for k in keys
         },
-        "seconds_to_475": {k: get(best, k, "seconds_to_475") for k in keys},
-        "wall_s_same_hparams": {k: get(same, k, "wall_s") for k in keys},
-        "gflops_same_hparams": {k: get(same, k, "gflops") for k in keys},
+        "seconds_to_475": {k: get(best, best_key(k), "seconds_to_475") for k in keys},
+        "wall_s_same_hparams": {k: get(same, k, "wall_s") for k in keys if k in same},
+        "gflops_same_hparams": {k: get(same, k, "gflops") for k in keys if k in same},
         "ratios": {},
         "profile": {
             k: {n: (round(v, 3) if isinstance(v, float) else v) for n, v in p.items()}
@@ -693,14 +792,19 @@ def main() -> None:
         "peak_gflops": round(peak[0], 1),
         "quick": quick,
     }
-    for algo in ("ppo", "dqn"):
-        ours, sb3 = result["steps_per_s"].get(algo), result["steps_per_s"].get(f"sb3_{algo}")
+    for ours_key, peer_key in (("ppo", "sb3_ppo"), ("ppo_sb3_defaults", "sb3_ppo_sb3_defaults"),
+                               ("dqn", "sb3_dqn")):
+        ours, sb3 = result["steps_per_s"].get(ours_key), result["steps_per_s"].get(peer_key)
         if ours and sb3:
-            result["ratios"][f"{algo}_steps_per_s_vs_sb3"] = round(ours / sb3, 2)
-        t_ours = result["seconds_to_475"].get(algo)
+            result["ratios"][f"{ours_key}_steps_per_s_vs_sb3"] = round(ours / sb3, 2)
+    for algo in ("ppo", "dqn"):
         t_sb3 = result["seconds_to_475"].get(f"sb3_{algo}")
-        if t_ours and t_sb3:
-            result["ratios"][f"{algo}_time_to_475_sb3_over_ours"] = round(t_sb3 / t_ours, 2)
+        for cache in ("cold", "warm"):
+            t_ours = get(best, f"{algo}_{cache}", "seconds_to_475")
+            if t_ours and t_sb3:
+                result["ratios"][f"{algo}_time_to_475_sb3_over_ours_{cache}"] = round(
+                    t_sb3 / t_ours, 2
+                )
     print(ratio_text(same, best))
     _report.emit(result)
 
