@@ -167,9 +167,10 @@ def test_brax_env_under_training_wrappers(env, short_params):
 
 def test_brax_env_rejects_wrong_action_shape(env):
     base = BraxEnv(env)
-    state = jax.jit(base.reset)(jax.random.PRNGKey(1))
+    # the check runs while tracing, so abstract shapes suffice (no world is compiled or built)
+    state = jax.eval_shape(base.reset, jax.random.PRNGKey(1))
     with pytest.raises(InvalidActionError, match="9 scores"):
-        base.step(state, jnp.zeros((3,)))
+        jax.eval_shape(base.step, state, jnp.zeros((3,)))
 
 
 def test_unknown_scenario_is_refused():
