@@ -224,6 +224,11 @@ class NodeTraining:
 
 FIGHT_REWARD_FIELDS = ("step", "dealt", "kill", "taken", "death")
 
+EXPERIMENT1_DQN = NodeTraining(reward_scale=1.0, gradient_steps=4, exploration_fraction=0.2)
+"""Experiment 1's DQN unchanged (`dqn_algorithm`), Experiment 3's default: `NodeTraining()`
+at 196k ticks x 128 worlds per row left every Experiment 3 configuration without a single kill
+in 150 missions (mean health 4.5-4.9), where this setting kills (BENCHMARKS.md, exp3)."""
+
 
 def _setup(tree, worlds, names: Sequence[str], budget: ex.Budget,
            training: NodeTraining = NodeTraining()) -> TreeLearningSetup:
@@ -412,7 +417,7 @@ def combined_row(config: TreeConfiguration, done: Sequence[TreeResult], budget: 
 def run_exp3(out_dir: str | Path, budget: str | ex.Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
              command: str | None = None, steps_factor: int = 3,
-             sampling: str = "inverse length", training: NodeTraining = NodeTraining()
+             sampling: str = "inverse length", training: NodeTraining = EXPERIMENT1_DQN
              ) -> list[dict[str, Any]]:
     """Run Experiment 3 and write its results folder; returns the table rows. Each trained
     configuration gets `steps_factor` x the budget's ticks (the thesis: 75 000 = 3 x 25 000);
@@ -575,6 +580,7 @@ __all__ = [
     "exp3_meta", "THESIS_TABLE5", "claims_markdown",
     "write_benchmarks_section", "REGISTRY", "REUSE_SOURCE", "PolicyError", "TreeConfiguration",
     "TreeResult", "configurations", "exp2_worlds", "exp3_worlds", "mission_weights",
-    "NodeTraining", "node_names", "per_type_markdown", "reuse_checkpoint", "run_exp2", "run_exp3",
+    "EXPERIMENT1_DQN", "NodeTraining", "node_names", "per_type_markdown", "reuse_checkpoint",
+    "run_exp2", "run_exp3",
     "write_per_type",
 ]

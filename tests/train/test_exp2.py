@@ -150,5 +150,7 @@ def test_node_training_scales_table_2_and_keeps_experiment_1s_dqn_otherwise():
     assert (alg.gradient_steps, alg.exploration_fraction) == (12, 0.4)
     assert alg.replace(gradient_steps=base.gradient_steps,
                        exploration_fraction=base.exploration_fraction) == base
+    assert ex23.EXPERIMENT1_DQN.algorithm(budget) == base
+    assert ex23.EXPERIMENT1_DQN.reward() == fight_reward
     with pytest.raises(ex.ExperimentError, match="reward_scale"):
         ex23.NodeTraining(reward_scale=0.0)
