@@ -13,16 +13,26 @@ from xdist.scheduler import LoadFileScheduling
 
 NOTEBOOK_FILE = "tests/test_notebooks.py"
 
-# Seconds per unit on a cold compilation cache, from `--durations` runs; units not listed are
-# estimated by their test count. Only the order matters, so rough figures are enough.
+# Rough seconds per unit on a cold compilation cache (from `--durations` runs, Dec 2026); units
+# not listed are estimated by their test count. Only the order matters.
 ESTIMATED_SECONDS = {
+    "tests/train/test_cartpole.py": 560.0,
+    "tests/train/test_probes.py": 450.0,
+    "tests/sims/test_adapters.py": 290.0,
+    "tests/train/test_run.py": 170.0,
+    "tests/train/test_policies.py": 130.0,
+    "tests/train/test_experiments.py": 125.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[05_type_specific]": 100.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[04_control_flow_node]": 95.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[03_execution_node]": 90.0,
+    "tests/sims/test_scenarios.py": 80.0,
+    "tests/train/test_losses.py": 70.0,
+    "tests/train/test_thesis_trees.py": 60.0,
+    "tests/train/test_exp2.py": 60.0,
+    "tests/jaxbt/test_patterns.py": 55.0,
+    "tests/sims/test_combat.py": 45.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[02_worlds]": 40.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[01_trees]": 20.0,
-    "tests/sims/test_adapters.py": 110.0,
-    "tests/train/test_probes.py": 150.0,
 }
 SECONDS_PER_TEST = 1.5
 
