@@ -225,9 +225,10 @@ class NodeTraining:
 FIGHT_REWARD_FIELDS = ("step", "dealt", "kill", "taken", "death")
 
 EXPERIMENT1_DQN = NodeTraining(reward_scale=1.0, gradient_steps=4, exploration_fraction=0.2)
-"""Experiment 1's DQN unchanged (`dqn_algorithm`), Experiment 3's default: `NodeTraining()`
-at 196k ticks x 128 worlds per row left every Experiment 3 configuration without a single kill
-in 150 missions (mean health 4.5-4.9), where this setting kills (BENCHMARKS.md, exp3)."""
+"""Experiment 1's DQN (`dqn_algorithm`) with Table 2's reward unscaled. Note: evaluate
+`NodeTraining`'s nodes with eval_mode "as_trained" or "greedy"; "predict" (softmax of Q at
+temperature 1) assumes Q in Table 2's units, and with `reward_scale` 0.01 it acts almost
+uniformly at random."""
 
 
 def _setup(tree, worlds, names: Sequence[str], budget: ex.Budget,
@@ -417,7 +418,7 @@ def combined_row(config: TreeConfiguration, done: Sequence[TreeResult], budget: 
 def run_exp3(out_dir: str | Path, budget: str | ex.Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
              command: str | None = None, steps_factor: int = 3,
-             sampling: str = "inverse length", training: NodeTraining = EXPERIMENT1_DQN
+             sampling: str = "inverse length", training: NodeTraining = NodeTraining()
              ) -> list[dict[str, Any]]:
     """Run Experiment 3 and write its results folder; returns the table rows. Each trained
     configuration gets `steps_factor` x the budget's ticks (the thesis: 75 000 = 3 x 25 000);
