@@ -13,29 +13,13 @@ _GAP = 1e-3  # a blocked box stops this far short of the block face
 MAX_STEP = 0.45  # blocks a body may move horizontally per tick, so the 3x3 column window covers it
 
 
-def column_masks(grid: jax.Array) -> jax.Array:
-    """(X, Z) uint32: bit y set where block (x, y, z) is solid. Built once per step from the
-    whole grid (a vectorized pass), it lets each body read its collision window with one small
-    gather instead of slicing and reducing the grid per body."""
-    solid = (grid != const.Block.AIR) & (grid != const.Block.DOOR)
-    bits = jnp.left_shift(jnp.uint32(1), jnp.arange(grid.shape[1], dtype=jnp.uint32))
-    return jnp.sum(jnp.where(solid, bits[None, :, None], jnp.uint32(0)), axis=1, dtype=jnp.uint32)
-
-
-def solid_columns(
-    grid: jax.Array, pos: jax.Array, columns: jax.Array | None = None
-) -> tuple[jax.Array, jax.Array]:
+def solid_columns(grid: jax.Array, pos: jax.Array) -> tuple[jax.Array, jax.Array]:
     """The 3x3 block columns around `pos` as solid-block bit masks over y (uint32 (3, 3)) and the
-    window's corner cell (x, z). One read serves every collision test of a tick: a gather from
-    `columns` (`column_masks(grid)`) when given, else a slice of the grid."""
+    window's corner cell (x, z). One slice of the grid serves every collision test of a tick."""
     X, Y, Z = grid.shape
     bx = jnp.floor(pos[0]).astype(jnp.int32)
     bz = jnp.floor(pos[2]).astype(jnp.int32)
     ox, oz = jnp.clip(bx - 1, 0, X - 3), jnp.clip(bz - 1, 0, Z - 3)
-    if columns is not None:
-        span = jnp.arange(3, dtype=jnp.int32)
-        cols = columns.reshape(-1)[(ox + span)[:, None] * Z + (oz + span)[None, :]]
-        return cols, jnp.stack([ox, oz])
     window = jax.lax.dynamic_slice(grid, (ox, jnp.int32(0), oz), (3, Y, 3))
     solid = (window != const.Block.AIR) & (window != const.Block.DOOR)
     bits = jnp.left_shift(jnp.uint32(1), jnp.arange(Y, dtype=jnp.uint32))
@@ -101,20 +85,14 @@ def _sweep_axis(cols, origin, pos, delta, axis, half_width, height):
 
 
 def move_box(
-    grid: jax.Array,
-    pos: jax.Array,
-    delta: jax.Array,
-    half_width: float,
-    height: jax.Array,
-    columns: jax.Array | None = None,
+    grid: jax.Array, pos: jax.Array, delta: jax.Array, half_width: float, height: jax.Array
 ) -> tuple[jax.Array, jax.Array]:
     """Move a box (feet centre `pos`) by `delta`, y first then x then z, as Minecraft does.
 
     Horizontal steps are clipped to MAX_STEP. Returns the new position and per-axis collision
-    flags (3,) bool; `hit[1] & (delta[1] < 0)` means the box landed on a block. `columns`
-    (`column_masks(grid)`, optional) makes the collision window one small gather.
+    flags (3,) bool; `hit[1] & (delta[1] < 0)` means the box landed on a block.
     """
-    cols, origin = solid_columns(grid, pos, columns)
+    cols, origin = solid_columns(grid, pos)
     delta = jnp.stack(
         [jnp.clip(delta[0], -MAX_STEP, MAX_STEP), delta[1], jnp.clip(delta[2], -MAX_STEP, MAX_STEP)]
     )

@@ -19,7 +19,7 @@ from sims.combat import apply_damage, cooldown_scale, knockback_velocity
 from sims.commands import Command
 from sims.crafting import craft
 from sims.grid import unflat_index, write_cell
-from sims.physics import column_masks, look_vector
+from sims.physics import look_vector
 from sims.ray import cast, flat_cell, ray_box
 from sims.state import Agent, Aim, Events, Params, World
 
@@ -138,12 +138,11 @@ def _advance(world: World, command: Command, params: Params) -> World:
         bp_match & (mined | placed), params.blueprint_blocks == write_value, world.blueprint_done
     )
 
-    columns = column_masks(grid)
-    agent = walk(grid, agent, command, params, columns)
+    agent = walk(grid, agent, command, params)
     drops, agent = blocks.update_drops(grid, drops, agent)
 
     mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
-    mobs, attacks = mobs_lib.act(grid, mobs, agent.pos, world.tick, params, columns)
+    mobs, attacks = mobs_lib.act(grid, mobs, agent.pos, world.tick, params)
     u = jax.random.uniform(jax.random.fold_in(world.key, world.tick), (4,))
     noise = (u[:3] - 0.5) * 3.4641  # unit-variance spread (MC uses a gaussian)
     arrows = world.arrows
