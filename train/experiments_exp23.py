@@ -40,7 +40,7 @@ from train import thesis_trees2 as t2
 from train.evaluate import EvalResult, evaluate_tree
 from train.mob_worlds import TypedWorlds, inverse_length_weights, rotation_reset, rotation_types
 from train.policies import PolicyError, export_policy, import_policy, retrain_node
-from train.rewards import FightReward, fight_reward
+from train.rewards import fight_reward
 from train.tree_env import SimWorlds
 from train.tree_learners import NodeLearner
 from train.tree_train import TreeLearningSetup, make_tree_trainer, train_tree
@@ -217,25 +217,21 @@ class NodeTraining:
         return ex.dqn_algorithm(budget).replace(gradient_steps=int(self.gradient_steps),
                                                 exploration_fraction=self.exploration_fraction)
 
-    def reward(self) -> FightReward:
-        s = float(self.reward_scale)
-        return FightReward(*(s * getattr(fight_reward, f) for f in FIGHT_REWARD_FIELDS))
-
-
-FIGHT_REWARD_FIELDS = ("step", "dealt", "kill", "taken", "death")
+    def learner(self, budget: ex.Budget) -> NodeLearner:
+        """Table 2's reward, learnt from times `reward_scale` (`NodeLearner.reward_scale`, so
+        evaluation's softmax "predict" mode reads Q in Table 2's units)."""
+        return NodeLearner(self.algorithm(budget), reward=fight_reward,
+                           reward_scale=float(self.reward_scale))
 
 EXPERIMENT1_DQN = NodeTraining(reward_scale=1.0, gradient_steps=4, exploration_fraction=0.2)
-"""Experiment 1's DQN (`dqn_algorithm`) with Table 2's reward unscaled. Note: evaluate
-`NodeTraining`'s nodes with eval_mode "as_trained" or "greedy"; "predict" (softmax of Q at
-temperature 1) assumes Q in Table 2's units, and with `reward_scale` 0.01 it acts almost
-uniformly at random."""
+"""The settings of the earlier 131k (Experiment 2) and 98k (Experiment 3) runs: Table 2's
+reward unscaled, 4 gradient steps per chunk, exploration over the first 20%."""
 
 
 def _setup(tree, worlds, names: Sequence[str], budget: ex.Budget,
            training: NodeTraining = NodeTraining()) -> TreeLearningSetup:
-    algorithm, reward = training.algorithm(budget), training.reward()
     return TreeLearningSetup(tree=tree, env=worlds,
-                             learners={n: NodeLearner(algorithm, reward=reward) for n in names},
+                             learners={n: training.learner(budget) for n in names},
                              config=budget.tree_config("dqn"), mission_reward=fight_reward)
 
 

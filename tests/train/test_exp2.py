@@ -18,7 +18,7 @@ from train import experiments as ex
 from train import experiments_exp23 as ex23
 from train import thesis_trees as tt
 from train import thesis_trees2 as t2
-from train.rewards import NodeTrace, fight_reward
+from train.rewards import fight_reward
 
 
 def _tick(node, obs):
@@ -137,20 +137,17 @@ def test_cli_routes_exp2_and_exp3_to_their_runners(monkeypatch, tmp_path, capsys
 
 
 def test_node_training_scales_table_2_and_keeps_experiment_1s_dqn_otherwise():
-    obs = batch_obs(jax.random.key(4), 64)
-    nxt = batch_obs(jax.random.key(5), 64)
     training = ex23.NodeTraining(reward_scale=0.01, gradient_steps=12, exploration_fraction=0.4)
-    trace = NodeTrace(jnp.ones((), bool), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), None)
-    ours = jax.vmap(lambda o, n: training.reward()(o, n, trace))(obs, nxt)
-    table2 = jax.vmap(lambda o, n: fight_reward(o, n, trace))(obs, nxt)
-    np.testing.assert_allclose(np.asarray(ours), 0.01 * np.asarray(table2), rtol=1e-5, atol=1e-6)
-    assert np.abs(np.asarray(table2)).max() > 1.0  # the observations exercise more than the step
     budget = ex.budget_of("tiny")
-    alg, base = training.algorithm(budget), ex.dqn_algorithm(budget)
+    learner, base = training.learner(budget), ex.dqn_algorithm(budget)
+    assert learner.reward is fight_reward and learner.reward_scale == 0.01
+    alg = learner.algorithm
     assert (alg.gradient_steps, alg.exploration_fraction) == (12, 0.4)
     assert alg.replace(gradient_steps=base.gradient_steps,
                        exploration_fraction=base.exploration_fraction) == base
-    assert ex23.EXPERIMENT1_DQN.algorithm(budget) == base
-    assert ex23.EXPERIMENT1_DQN.reward() == fight_reward
+    setup = ex23._setup(t2.control_tree(), ex23.exp2_worlds(), [t2.CONTROL_NODE], budget,
+                        training)
+    assert setup.learners[t2.CONTROL_NODE].reward_scale == 0.01
+    assert ex23.EXPERIMENT1_DQN.learner(budget).reward_scale == 1.0
     with pytest.raises(ex.ExperimentError, match="reward_scale"):
         ex23.NodeTraining(reward_scale=0.0)
