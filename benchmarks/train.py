@@ -1,14 +1,17 @@
 """PPO and DQN on CartPole-v1: our jitted trainers beside Stable-Baselines3 (PyTorch) and sbx (JAX).
 
 Two comparisons, in one run:
-(a) same hyperparameters, throughput: SB3's PPO defaults with 8 environments (n_steps 2048,
-    10 epochs of minibatch 64, 64-64 tanh actor and critic) and SB3's DQN with the rl-zoo CartPole
-    settings (256-256 ReLU, 128 gradient steps of 64 samples every 256 env steps), each library at
-    exactly those settings. Env steps per second of training over a fresh run of N steps, in a
-    warmed process (compilation excluded; reported apart), plus GFLOP/s of the gradient updates.
+(a) same hyperparameters, throughput, each library at exactly the same settings: PPO with 8
+    environments at PureJaxRL's shape (128 steps, 4 epochs of 4 minibatches, 64-64 tanh) and at
+    SB3's defaults (n_steps 2048, 10 epochs of minibatch 64), and DQN at the rl-zoo CartPole
+    settings (256-256 ReLU, 128 gradient steps of 64 samples every 256 env steps). Env steps per
+    second of training over a fresh run of N steps, in a warmed process (compilation excluded;
+    reported apart), plus GFLOP/s of the gradient updates.
 (b) each library at its best known CartPole settings: wall time to reach a mean greedy return of
     475 over 20 episodes (checked at regular intervals; evaluation time excluded, compilation and
-    everything else included), null where the budget runs out first.
+    everything else included), null where the budget runs out first. Ours cold (empty compilation
+    cache) and warm (persistent cache filled by the cold run); a peer that misses 475 in its
+    usual step budget trains on until min(--peer-time-cap, 20x our cold time).
 Final evaluation: 100 greedy episodes of the model trained in (b). Ours trains on gymnax's
 CartPole-v1, SB3 and sbx on gymnasium's (same dynamics and 500-step limit).
 Then a profile of our updates alone: time per update and per gradient step, model FLOPs, GFLOP/s
