@@ -7,8 +7,10 @@ node's choice as the action (the thesis's setup: Stable-Baselines driving the tr
 minus Minecraft). Both train in Experiment 1's arena (`train.experiments.exp1_worlds`).
 
 Reported: environment steps (world ticks) per second of training, compilation excluded; and the
-training wall time until the node's greedy evaluation over 50 missions first beats Manual's
-(Figure 13's) mean reward, evaluation time excluded, null when it never does within the budget.
+training wall time until the node's evaluation over 50 missions (softmax of its Q-values, as
+Stable-Baselines 2's `predict` and Experiment 1's rows) first beats Manual's (Figure 13's) mean
+reward, evaluation time excluded, null when it never does within the budget. Each run stops at
+its first beat; SB3 gets at least 20x jaxbt's time to beat Manual, so a miss is a bound.
 
     python benchmarks/train_tree.py [--quick]
 """
@@ -29,6 +31,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import _report  # noqa: E402
 
 EVAL_EPISODES = 50
+QUICK_TICKS = 1024 * 8 * 8 * 32
+"""--quick: the 1024-world run's ticks (its exploration schedule; it stops at its first beat)."""
+FULL_TICKS = 4 * 2**20
 _T0 = time.perf_counter()
 
 
@@ -48,23 +53,21 @@ def manual_mean(worlds: Any, key: Any) -> float:
 
 
 def mlp_policy():
-    """Epsilon-greedy over a plain ReLU MLP: `params` = ([(W, b), ...], epsilon) (SB3's q_net at
-    its final exploration rate, as SB3's `predict` acts by default and as jaxbt's rows are
-    evaluated)."""
+    """Softmax sampling over a plain ReLU MLP's Q-values: `params` = ([(W, b), ...],
+    temperature) (SB3's q_net, in reward units; the rule jaxbt's DQN rows are evaluated by,
+    `train.experiments.evaluation_params(mode="predict")`, so both sides are judged alike)."""
     import jax
     import jax.numpy as jnp
 
     def policy(params, obs, mask, key):
-        weights, eps = params
+        weights, temperature = params
         x = obs
         for i, (w, b) in enumerate(weights):
             x = x @ w + b
             if i < len(weights) - 1:
                 x = jnp.maximum(x, 0.0)
-        greedy = jnp.argmax(jnp.where(mask, x, -jnp.inf)).astype(jnp.int32)
-        k_explore, k_pick = jax.random.split(key)
-        uniform = jax.random.categorical(k_pick, jnp.where(mask, 0.0, -jnp.inf)).astype(jnp.int32)
-        return jnp.where(jax.random.uniform(k_explore) < eps, uniform, greedy), {}
+        logits = jnp.where(mask, x / temperature, -1e9)
+        return jax.random.categorical(key, logits).astype(jnp.int32), {}
 
     return policy
 
@@ -126,12 +129,17 @@ def make_tree_gym_env(worlds: Any):
     return TreeNodeEnv()
 
 
-def run_sb3(worlds: Any, total_steps: int, check_every: int, manual: float, seed: int
-            ) -> dict[str, Any]:
+def run_sb3(worlds: Any, budget_s: float, max_steps: int, check_every: int, manual: float,
+            seed: int) -> dict[str, Any]:
+    """SB3's DQN (its defaults) on one world, evaluated every `check_every` steps; stops at the
+    first evaluation that beats Manual, once `budget_s` seconds of training are spent, or at
+    `max_steps`."""
     import jax
+    import jax.numpy as jnp
     import torch
     from stable_baselines3 import DQN
 
+    from train import experiments as ex
     from train import thesis_trees as tt
     from train.evaluate import make_evaluator
     from train.rewards import fight_reward
@@ -147,34 +155,39 @@ def run_sb3(worlds: Any, total_steps: int, check_every: int, manual: float, seed
         layers = [m for m in model.q_net.q_net if isinstance(m, torch.nn.Linear)]
         weights = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
                    for m in layers]
-        eps = float(model.exploration_final_eps)
-        reward, *_ = evaluate({tt.FIGHT_NODE: (weights, eps)}, jax.random.key(seed + 7))
+        temperature = jnp.float32(ex.PREDICT_TEMPERATURE)
+        reward, *_ = evaluate({tt.FIGHT_NODE: (weights, temperature)}, jax.random.key(seed + 7))
         return float(np.mean(np.asarray(reward)))
 
     env.reset(seed=seed)
     env.step(0)  # compile the env's jitted step outside the timing
     eval_now()
     train_s, done, beat, best = 0.0, 0, None, -np.inf
-    while done < total_steps:
-        n = min(check_every, total_steps - done)
+    while done < max_steps and train_s < budget_s and beat is None:
+        n = min(check_every, max_steps - done)
         start = time.perf_counter()
         model.learn(total_timesteps=n, reset_num_timesteps=(done == 0))
         train_s += time.perf_counter() - start
         done += n
         score = eval_now()
         best = max(best, score)
-        log(f"sb3 {done} steps, {train_s:.1f} s: eval {score:.1f} (manual {manual:.1f})")
-        if beat is None and score > manual:
+        log(f"sb3 {done} steps, {train_s:.1f} s (budget {budget_s:.0f} s): eval {score:.1f} "
+            f"(manual {manual:.1f})")
+        if score > manual:
             beat = train_s
     return {"steps": done, "train_s": train_s, "steps_per_s": done / train_s,
-            "seconds_to_beat_manual": beat, "best_eval": best}
+            "seconds_to_beat_manual": beat, "best_eval": best, "budget_s": budget_s}
 
 
 # ---------------------------------------------------------------- jaxbt
 
 
-def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, eval_calls: int, manual: float,
+def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, manual: float,
               seed: int) -> dict[str, Any]:
+    """The tree-trained node (Experiment 1's DQN 5 obs settings, `total_steps` setting its
+    exploration schedule), evaluated after every jitted call of `updates_per_call` updates;
+    stops at the first evaluation that beats Manual once `min_calls` calls have run (enough
+    for a steps/s figure), or at `total_steps`."""
     import jax
 
     from train import experiments as ex
@@ -194,29 +207,49 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, eval_calls: int, m
     compile_s = time.perf_counter() - start
     calls = trainer.num_updates // trainer.config.updates_per_call
     per_call = trainer.config.steps_per_update * trainer.config.updates_per_call
-    log(f"jaxbt {num_worlds} worlds: compiled in {compile_s:.1f} s; {calls} calls of "
+    log(f"jaxbt {num_worlds} worlds: compiled in {compile_s:.1f} s; up to {calls} calls of "
         f"{per_call} ticks")
-    train_s, beat, best = 0.0, None, -np.inf
+    train_s, beat, best, done = 0.0, None, -np.inf, 0
     for i in range(calls):
         start = time.perf_counter()
         state, _ = update(state)
         jax.block_until_ready(state.env_steps)
         train_s += time.perf_counter() - start
-        if (i + 1) % eval_calls == 0 or i + 1 == calls:
+        done = i + 1
+        if beat is None:
             reward, *_ = evaluate(ex.evaluation_params(trainer, state.params),
                                   jax.random.key(seed + 7))
             score = float(np.mean(np.asarray(reward)))
             best = max(best, score)
-            log(f"jaxbt {num_worlds} worlds: {(i + 1) * per_call} ticks, {train_s:.1f} s: eval "
+            log(f"jaxbt {num_worlds} worlds: {done * per_call} ticks, {train_s:.1f} s: eval "
                 f"{score:.1f} (manual {manual:.1f})")
-            if beat is None and score > manual:
+            if score > manual:
                 beat = train_s
-    steps = calls * per_call
+        if beat is not None and done >= min_calls:
+            break
+    steps = done * per_call
     return {"steps": steps, "train_s": train_s, "steps_per_s": steps / train_s,
             "seconds_to_beat_manual": beat, "best_eval": best, "compile_s": compile_s}
 
 
 # ---------------------------------------------------------------- main
+
+
+def _round(v: Any) -> Any:
+    return None if v is None else round(v, 2)
+
+
+def time_ratio(t_sb3: float | None, t_ours: float | None, sb3_budget_s: float
+               ) -> tuple[float | None, str]:
+    """SB3's time to beat Manual over ours, or, when SB3 never beat it within its budget, the
+    bound budget / ours (the true ratio is larger); with the text for the report."""
+    if t_ours is None:
+        return None, "None (jaxbt did not beat Manual within its budget)"
+    if t_sb3 is not None:
+        return round(t_sb3 / t_ours, 1), f"{t_sb3 / t_ours:.1f}x"
+    bound = sb3_budget_s / t_ours
+    return round(bound, 1), (f"> {bound:.1f}x (SB3 had not beaten Manual after {sb3_budget_s:.0f} "
+                             "s of training, its whole budget)")
 
 
 def main() -> None:
@@ -231,57 +264,62 @@ def main() -> None:
     from train import experiments as ex
 
     worlds = ex.exp1_worlds()
+    # per worlds: the run's total ticks (it sets the exploration schedule; the run stops at the
+    # first beat) and the calls it runs at least (for steps/s)
     if args.quick:
-        sizes = {1024: 1024 * 8 * 8 * 8}
-        sb3_steps, sb3_check = 4000, 2000
+        sizes = {1024: (QUICK_TICKS, 4), 4096: (2 * QUICK_TICKS, 2)}
+        sb3_floor_s, sb3_check = 30.0, 2000
     else:
-        sizes = {1024: 4 * 2**20, 4096: 8 * 2**20}
-        sb3_steps, sb3_check = 100_000, 10_000
+        sizes = {1024: (FULL_TICKS, 8), 4096: (4 * FULL_TICKS, 8)}
+        sb3_floor_s, sb3_check = 120.0, 5000
     manual = manual_mean(worlds, jax.random.key(args.seed + 3))
     log(f"manual mean reward over {EVAL_EPISODES} missions: {manual:.1f}")
-    ours = {n: run_jaxbt(worlds, n, steps, 2 if args.quick else 4, manual, args.seed)
-            for n, steps in sizes.items()}
-    sb3 = run_sb3(worlds, sb3_steps, sb3_check, manual, args.seed)
-
-    best_n = max(ours, key=lambda n: ours[n]["steps_per_s"])
+    ours = {n: run_jaxbt(worlds, n, steps, min_calls, manual, args.seed)
+            for n, (steps, min_calls) in sizes.items()}
     jaxbt_beat = [r["seconds_to_beat_manual"] for r in ours.values()
                   if r["seconds_to_beat_manual"] is not None]
+    t_ours = min(jaxbt_beat) if jaxbt_beat else None
+    # SB3 gets at least 20x our time to beat Manual (the target ratio), so a miss is a bound
+    sb3_budget_s = max(sb3_floor_s, 20.0 * (t_ours or 0.0) * 1.05)
+    sb3 = run_sb3(worlds, sb3_budget_s, 10_000_000, sb3_check, manual, args.seed)
+
+    best_n = max(ours, key=lambda n: ours[n]["steps_per_s"])
+    t_sb3 = sb3["seconds_to_beat_manual"]
+    ratio, ratio_text = time_ratio(t_sb3, t_ours, sb3_budget_s)
     result = {
         "bench": "train_tree",
         "steps_per_s": {"jaxbt": round(ours[best_n]["steps_per_s"], 1),
                         "sb3": round(sb3["steps_per_s"], 1)},
-        "seconds_to_beat_manual": {"jaxbt": round(min(jaxbt_beat), 2) if jaxbt_beat else None,
-                                   "sb3": None if sb3["seconds_to_beat_manual"] is None
-                                   else round(sb3["seconds_to_beat_manual"], 2)},
+        "seconds_to_beat_manual": {"jaxbt": _round(t_ours), "sb3": _round(t_sb3)},
         "manual_mean_reward": round(manual, 1),
-        "per_worlds": {str(n): {k: (None if v is None else round(v, 2)) for k, v in r.items()}
-                       for n, r in ours.items()},
-        "sb3_detail": {k: (None if v is None else round(v, 2)) for k, v in sb3.items()},
+        "per_worlds": {str(n): {k: _round(v) for k, v in r.items()} for n, r in ours.items()},
+        "sb3_detail": {k: _round(v) for k, v in sb3.items()},
         "ratio_steps_per_s": round(ours[best_n]["steps_per_s"] / sb3["steps_per_s"], 1),
+        "ratio_time_to_beat_manual": ratio,
+        "ratio_time_to_beat_manual_is_lower_bound": t_sb3 is None and t_ours is not None,
     }
-    t_sb3, t_ours = result["seconds_to_beat_manual"]["sb3"], \
-        result["seconds_to_beat_manual"]["jaxbt"]
-    result["ratio_time_to_beat_manual"] = (round(t_sb3 / t_ours, 1) if t_sb3 and t_ours
-                                           else None)
     print(f"steps/s: jaxbt {result['steps_per_s']['jaxbt']} ({best_n} worlds) vs SB3 "
           f"{result['steps_per_s']['sb3']}: {result['ratio_steps_per_s']}x (target 200x)")
-    print(f"seconds to beat Manual ({manual:.1f}): jaxbt {t_ours}, SB3 {t_sb3} "
-          f"(SB3 budget {sb3['steps']} steps)")
+    print(f"seconds to beat Manual ({manual:.1f}): jaxbt {_round(t_ours)}, SB3 {_round(t_sb3)} "
+          f"(SB3 budget {sb3_budget_s:.0f} s, {sb3['steps']} steps): {ratio_text} (target 20x)")
     if not args.no_write:
         rows = ["| run | worlds | ticks | train s | ticks/s | s to beat Manual | best eval |",
                 "|---|---|---|---|---|---|---|"]
         for n, r in ours.items():
             rows.append(f"| jaxbt | {n} | {r['steps']:,} | {r['train_s']:.1f} | "
-                        f"{r['steps_per_s']:,.0f} | {r['seconds_to_beat_manual']} | "
+                        f"{r['steps_per_s']:,.0f} | {_round(r['seconds_to_beat_manual'])} | "
                         f"{r['best_eval']:.1f} |")
         rows.append(f"| SB3 DQN defaults | 1 | {sb3['steps']:,} | {sb3['train_s']:.1f} | "
-                    f"{sb3['steps_per_s']:,.0f} | {sb3['seconds_to_beat_manual']} | "
-                    f"{sb3['best_eval']:.1f} |")
+                    f"{sb3['steps_per_s']:,.0f} | {_round(t_sb3)} | {sb3['best_eval']:.1f} |")
         md = ("## Training the DQN 5 obs node through the tree (`benchmarks/train_tree.py`)\n\n"
               f"Manual (Figure 13) mean reward over {EVAL_EPISODES} missions: {manual:.1f}. "
-              "Training time excludes compilation and evaluation.\n\n" + "\n".join(rows)
+              "Each run is evaluated (50 missions, softmax of Q as SB2's predict) after every "
+              "jitted call and stops at its first evaluation above Manual's mean; SB3 trains for "
+              "up to 20x jaxbt's "
+              f"time to beat Manual (here {sb3_budget_s:.0f} s). Training time excludes "
+              "compilation and evaluation.\n\n" + "\n".join(rows)
               + f"\n\nSteps/s ratio {result['ratio_steps_per_s']}x (target 200x); "
-              f"time-to-beat-Manual ratio {result['ratio_time_to_beat_manual']} (target 20x).")
+              f"time-to-beat-Manual ratio {ratio_text} (target 20x).")
         _report.write_section("train_tree", md)
     _report.emit(result)
 
