@@ -7,9 +7,9 @@ node's choice as the action (the thesis's setup: Stable-Baselines driving the tr
 minus Minecraft). Both train in Experiment 1's arena (`train.experiments.exp1_worlds`).
 
 Reported: environment steps (world ticks) per second of training, compilation excluded; and the
-training wall time until the node's evaluation over 50 missions (softmax of its Q-values, as
-Stable-Baselines 2's `predict` and Experiment 1's rows) first beats Manual's (Figure 13's) mean
-reward, evaluation time excluded, null when it never does within the budget. Each run stops at
+training wall time until the node's evaluation over 50 missions (softmax of its Q-values,
+SB2's `predict(deterministic=False)`, as Experiment 1's rows) first beats Manual's (Figure 13's)
+mean reward, evaluation time excluded, null when it never does within the budget. Each run stops at
 its first beat; SB3 gets at least 20x jaxbt's time to beat Manual, so a miss is a bound.
 
     python benchmarks/train_tree.py [--quick]
@@ -313,7 +313,8 @@ def main() -> None:
                     f"{sb3['steps_per_s']:,.0f} | {_round(t_sb3)} | {sb3['best_eval']:.1f} |")
         md = ("## Training the DQN 5 obs node through the tree (`benchmarks/train_tree.py`)\n\n"
               f"Manual (Figure 13) mean reward over {EVAL_EPISODES} missions: {manual:.1f}. "
-              "Each run is evaluated (50 missions, softmax of Q as SB2's predict) after every "
+              "Each run is evaluated (50 missions, softmax of Q, SB2's "
+              "predict(deterministic=False)) after every "
               "jitted call and stops at its first evaluation above Manual's mean; SB3 trains for "
               "up to 20x jaxbt's "
               f"time to beat Manual (here {sb3_budget_s:.0f} s). Training time excludes "

@@ -253,8 +253,8 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--episodes", type=int, default=None, help="evaluation missions (50)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-mode", choices=("predict", "as_trained", "greedy"), default=None,
-                   help="how learned nodes act in evaluation (default predict: "
-                   "Stable-Baselines 2's, see Budget.eval_mode)")
+                   help="how learned nodes act in evaluation (default predict: softmax "
+                   "of Q / policy sampling, see Budget.eval_mode)")
     p.add_argument("--sim-defaults", action="store_true",
                    help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

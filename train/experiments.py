@@ -177,11 +177,13 @@ class Budget:
 
     `total_steps` world ticks summed over `num_worlds` worlds (the thesis: 25 000 ticks of one
     world), then `eval_episodes` evaluation missions (the thesis: 50). `eval_mode` is how a
-    learned node acts in them: "predict" (the default: what Stable-Baselines 2's `predict` did
-    by default, as the thesis evaluated: DQN samples the softmax of its Q-values in reward
-    units, PPO samples its policy), "as_trained" (DQN epsilon-greedy at its final epsilon, PPO
-    sampling) or "greedy" (argmax; a deterministic policy can lock into a state it never
-    leaves, and a 5 obs DQN policy does here: see README).
+    learned node acts in them: "predict" (the default: Stable-Baselines 2's
+    `predict(deterministic=False)`: DQN samples the softmax of its Q-values in reward units, PPO
+    samples its policy; SB2's own default for DQN is argmax, its early releases acted
+    epsilon-greedily, and the thesis does not say which it used: we sample because the 5 obs
+    observation hides whether attack is held, see BENCHMARKS.md), "as_trained" (DQN
+    epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a deterministic
+    policy can lock into a state it never leaves, and a 5 obs DQN policy does here: see README).
     """
 
     total_steps: int = 2_000_000

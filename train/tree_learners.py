@@ -5,8 +5,8 @@ Inside the tick a learning node's policy reads `params[node.name]`, which during
 `{"net": network parameters, "explore": f32}`: DQN's epsilon, or for PPO 1 (sample) / 0 (greedy).
 A DQN node's parameters may also hold `"temperature"` (f32, in the reward's own units): it then
 samples from the softmax of its Q-values over that temperature instead of acting
-epsilon-greedily (Stable-Baselines 2's DQN `predict(deterministic=False)` at temperature 1,
-how the thesis evaluated its DQN nodes).
+epsilon-greedily (Stable-Baselines 2's DQN `predict(deterministic=False)` at temperature 1;
+SB2's default `predict` is the argmax).
 """
 
 from __future__ import annotations
