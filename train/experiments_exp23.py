@@ -9,12 +9,14 @@ control-flow node trained (DQN) and with continuous turning (Figure 24, DQN+turn
 here with Experiment 1's machinery when no checkpoint is given); Manual (Figure 21); Random.
 
 Experiment 3 on `mob_rotation`: 2 types (Figure 30), 3 types (Figure 31), No type info (Figure
-24, one policy), Observation (one policy observing the enemy type) and Combined (Figure 31 with
-the best skeleton and zombie policies of the others, by that type's mean health, frozen, and a
-creeper policy newly trained alone). Missions are drawn with type probabilities proportional to
-1 / (Manual's mean mission length of that type), so each type gets about the same number of
-ticks (`train.mob_worlds`); Combined's creeper node trains on creeper missions only. Every
-configuration is evaluated on `eval_episodes` missions of each type.
+24, one policy), Observation (one policy observing the enemy type) and Combined (Figure 31 with,
+per enemy type, the best policy of all the others by that type's mean health, Observation's
+included (its nodes then observe the type), frozen; for the creeper also a policy newly
+trained alone, kept if its selection evaluation beats the others' creeper policies).
+Missions are drawn with type probabilities proportional to 1 / (Manual's mean mission length
+of that type), so each type gets about the same number of ticks (`train.mob_worlds`);
+Combined's creeper node trains on creeper missions only. Every configuration is evaluated on
+`eval_episodes` missions of each type.
 
 The results folders are Experiment 1's (`train.experiment_report`), plus for Experiment 3
 `per_type.md`, `per_type.json` and `box_by_type_<metric>.png` (Figures 33-35).
@@ -365,50 +367,114 @@ def mission_weights(n: int, key: jax.Array) -> tuple[tuple[float, ...], list[flo
     return inverse_length_weights(lengths), lengths
 
 
-def _best_policy(results: Sequence[TreeResult], enemy: str) -> tuple[str, str, Any]:
-    """(configuration, node, params) with the best mean health (then reward) on `enemy` among
-    the trained configurations whose node fits Figure 24's `*Control` (5 obs)."""
-    best, best_score = None, None
+@dataclass(frozen=True)
+class PolicyPick:
+    """A candidate policy for one enemy type's node of Combined: where it comes from, whether
+    its node observes the enemy type (Observation's does), and its health and reward on that
+    type's missions."""
+
+    configuration: str
+    node: str
+    params: Any
+    observes_type: bool
+    health: float
+    reward: float
+
+    @property
+    def score(self) -> tuple[float, float]:
+        return (self.health, self.reward)
+
+    def describe(self) -> str:
+        return (f"{self.configuration}'s {self.node!r} (health {self.health:.2f}, reward "
+                f"{self.reward:.1f})")
+
+
+def type_candidates(results: Sequence[TreeResult], enemy: str) -> list[PolicyPick]:
+    """Every trained configuration's policy for `enemy` (the node that fights it), scored by
+    that configuration's evaluation missions of `enemy`."""
+    out = []
     for r in results:
-        if r.config.kind != "dqn" or r.config.tree == "observation":
+        if r.config.kind != "dqn" or r.params is None or r.types is None:
             continue
+        if r.config.tree in ("2 types", "3 types"):
+            node = t2.node_for_type(int(r.config.tree[0]), enemy)
+        else:
+            node = t2.CONTROL_NODE
         s = r.per_type()[enemy]
-        score = (s["health"]["mean"], s["reward"]["mean"])
-        if best_score is None or score > best_score:
-            node = (t2.node_for_type(int(r.config.tree[0]), enemy)
-                    if r.config.tree in ("2 types", "3 types") else t2.CONTROL_NODE)
-            best, best_score = (r.config.name, node, r.params[node]), score
-    if best is None:
-        raise ex.ExperimentError("Combined needs at least one of 2 types, 3 types or No type "
-                                 "info run before it (the policies it picks from)")
+        out.append(PolicyPick(r.config.name, node, r.params[node],
+                              r.config.tree == "observation", float(s["health"]["mean"]),
+                              float(s["reward"]["mean"])))
+    return out
+
+
+def pick_policy(candidates: Sequence[PolicyPick], enemy: str) -> PolicyPick:
+    """The candidate with the best mean health on `enemy`, then the best mean reward (the
+    first listed on a tie)."""
+    if not candidates:
+        raise ex.ExperimentError(f"Combined needs at least one trained configuration (2 types, "
+                                 f"3 types, No type info or Observation) run before it, to pick "
+                                 f"its {enemy} policy from")
+    best = candidates[0]
+    for c in candidates[1:]:
+        if c.score > best.score:
+            best = c
     return best
+
+
+def best_policy(results: Sequence[TreeResult], enemy: str) -> PolicyPick:
+    """`pick_policy` over every trained configuration in `results` (Observation included)."""
+    return pick_policy(type_candidates(results, enemy), enemy)
+
+
+def combined_tree(picks: Mapping[str, PolicyPick]):
+    """Figure 31 whose per-type nodes observe the enemy type where their picked policy does."""
+    return t2.type_tree(3, observe_type=frozenset(e for e, p in picks.items()
+                                                  if p.observes_type))
 
 
 def combined_row(config: TreeConfiguration, done: Sequence[TreeResult], budget: ex.Budget,
                  key, out: Path | None, progress: bool,
                  training: NodeTraining = NodeTraining(),
                  world_overrides: Mapping[str, Any] | None = None) -> TreeResult:
-    """Combined: the best skeleton and zombie policies of `done`, frozen, and a creeper policy
-    trained alone on creeper missions (`world_overrides` go to `exp3_worlds`)."""
-    picks = {e: _best_policy(done, e) for e in ("skeleton", "zombie")}
-    params = {t2.node_for_type(3, e): p for e, (_, _, p) in picks.items()}
+    """Combined: per enemy type the best policy of `done` by that type's mean health (then
+    reward), frozen; for the creeper, first a policy trained alone on creeper missions, kept
+    when its selection evaluation (its own key, creeper missions) beats the others' creeper
+    policies. The assembled tree is evaluated on a third key (`world_overrides` go to
+    `exp3_worlds`)."""
+    picks = {e: best_policy(done, e) for e in ("skeleton", "zombie")}
     creeper = t2.node_for_type(3, "creeper")
     extra = dict(world_overrides or {})
-    worlds = exp3_worlds((0.0, 0.0, 1.0), **extra)  # only the creeper node learns
-    setup = _setup(config.build(), worlds, t2.type_node_names(3), budget, training)
-    k_train, k_eval = jax.random.split(key)
+    creeper_worlds = exp3_worlds((0.0, 0.0, 1.0), **extra)  # only the creeper node learns
+    names = t2.type_node_names(3)
+    setup = _setup(combined_tree(picks), creeper_worlds, names, budget, training)
+    frozen = {t2.node_for_type(3, e): p.params for e, p in picks.items()}
+    k_train, k_select, k_eval = jax.random.split(key, 3)
     start = time.perf_counter()
-    result = retrain_node(setup, creeper, params, k_train, progress=progress,
+    result = retrain_node(setup, creeper, frozen, k_train, progress=progress,
                           log_dir=None if out is None else out / "logs" / config.slug)
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
-    ev, types = _evaluate(result.trainer, result.params, exp3_worlds(**extra),
-                          budget.eval_episodes, k_eval, True, budget.eval_mode)
-    _save(out, config, result.trainer, result.params)
-    note = "; ".join(f"{e}: {c}'s {n!r}" for e, (c, n, _) in picks.items())
-    note += "; creeper: newly trained alone (others frozen), creeper missions only"
+    sel, _ = _evaluate(result.trainer, result.params, creeper_worlds, budget.eval_episodes,
+                       k_select, False, budget.eval_mode)
+    s = sel.summary()
+    new = PolicyPick("Combined (new)", creeper, result.params[creeper], False,
+                     float(s["health"]["mean"]), float(s["reward"]["mean"]))
+    picks["creeper"] = pick_policy([new, *type_candidates(done, "creeper")], "creeper")
+    worlds = exp3_worlds(**extra)
+    final = _setup(combined_tree(picks), worlds, names, budget, training)
+    trainer = make_tree_trainer(final)
+    params = {t2.node_for_type(3, e): p.params for e, p in picks.items()}
+    ev, types = _evaluate(trainer, params, worlds, budget.eval_episodes, k_eval, True,
+                          budget.eval_mode)
+    _save(out, config, trainer, params)
+    note = "; ".join(f"{e}: {p.describe()}" for e, p in picks.items() if e != "creeper")
+    note += ("; creeper: " + ("newly trained alone (others frozen, creeper missions only), "
+                              f"selection health {new.health:.2f}" if picks["creeper"] is new
+                              else f"{picks['creeper'].describe()}, over the newly trained "
+                                   f"creeper policy (selection health {new.health:.2f})"))
+    note += "; scores are each source's own per-type evaluation"
     return TreeResult(config, ev, int(result.state.env_steps), seconds,
-                      ex._curve(result.history), result.params, types, note)
+                      ex._curve(result.history), params, types, note)
 
 
 def run_exp3(out_dir: str | Path, budget: str | ex.Budget = "full",
@@ -573,7 +639,8 @@ def write_benchmarks_section(experiment: str, out: Path, note: str = "") -> str:
 
 
 __all__ = [
-    "EXP2", "EXP3", "THESIS_TABLE4", "combined_row", "fixed_row", "train_row", "exp2_meta",
+    "EXP2", "EXP3", "THESIS_TABLE4", "PolicyPick", "best_policy", "combined_row",
+    "combined_tree", "pick_policy", "type_candidates", "fixed_row", "train_row", "exp2_meta",
     "exp3_meta", "THESIS_TABLE5", "claims_markdown",
     "write_benchmarks_section", "REGISTRY", "REUSE_SOURCE", "PolicyError", "TreeConfiguration",
     "TreeResult", "configurations", "exp2_worlds", "exp3_worlds", "mission_weights",

@@ -8,9 +8,11 @@ Sections 5 and 6).
   (`turn=True`): `->[ (enemy close?), *Control[ {Move with jump: d} x 8, stop move, target,
   start attack, stop attack ] ]`, the children in the order of Experiment 1's "8 move stop"
   actions, and the same "5 obs" observation, so that policy fits this node unchanged.
-- `type_tree(n_types)`: Figures 30 and 31, one copy of Figure 24's `*Control` per enemy type
-  (`train.policies.copy_subtree`), chosen by `(enemy is creeper?)` / `(enemy is zombie?)`.
-- `observation_tree()`: Figure 24 whose node also observes the enemy type (Discrete(3)).
+- `type_tree(n_types, observe_type)`: Figures 30 and 31, one copy of Figure 24's `*Control` per
+  enemy type (`train.policies.copy_subtree`), chosen by `(enemy is creeper?)` /
+  `(enemy is zombie?)`; the nodes of the types in `observe_type` also observe the enemy type.
+- `control_tree(turn=True, observe_type=True)`: Observation's tree, Figure 24 whose node also
+  observes the enemy type (Discrete(3)).
 
 Motions follow "8 move stop": every child that is not a move sets both motion settings to 0,
 so a move lasts the ticks it is chosen in. `(enemy targeted?)` succeeding in the turning branch
@@ -146,15 +148,21 @@ def control_tree(turn: bool = False, observe_type: bool = False) -> Node:
 # ---------------------------------------------------------------- Experiment 3
 
 
-def type_tree(n_types: int) -> Node:
+def type_tree(n_types: int, observe_type: frozenset[str] | set[str] = frozenset()) -> Node:
     """Figure 30 (`n_types=2`) or 31 (3): a copy of Figure 24's `*Control` per branch of
-    `TYPE_GROUPS[n_types]`, each its own learning node named by `type_node_name`."""
+    `TYPE_GROUPS[n_types]`, each its own learning node named by `type_node_name`. A branch
+    whose group has an enemy in `observe_type` also observes the enemy type (as Observation's
+    `control_tree`), so that node takes the Observation policy unchanged."""
     if n_types not in TYPE_GROUPS:
         raise tt.ThesisTreeError(f"n_types must be one of {sorted(TYPE_GROUPS)}, got {n_types}")
-    template = control_node(turn=True)
+    unknown = sorted(set(observe_type) - set(ENEMY_TYPES))
+    if unknown:
+        raise tt.ThesisTreeError(f"type_tree: observe_type names unknown enemy types {unknown}; "
+                                 f"known: {ENEMY_TYPES}")
     groups = TYPE_GROUPS[n_types]
     branches: list[Node] = []
     for i, group in enumerate(groups):
+        template = control_node(turn=True, observe_type=bool(set(group) & set(observe_type)))
         node = copy_subtree(template, {CONTROL_NODE: type_node_name(group)})
         if i == len(groups) - 1:
             branches.append(node)

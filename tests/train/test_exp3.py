@@ -1,5 +1,5 @@
-"""Experiment 3: mission sampling by type, per-type results, Combined's picks; the whole runner
-on a tiny budget under --slow."""
+"""Experiment 3: mission sampling by type, per-type results, Combined's picks (Observation's
+policy in a type node that observes the type); the whole runner on a tiny budget under --slow."""
 
 from __future__ import annotations
 
@@ -10,13 +10,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _fight_obs import batch_obs, fake_fight_world
 
+from jaxbt.learning import observation_space
 from train import experiments as ex
 from train import experiments_exp23 as ex23
+from train import policies as pol
+from train import thesis_trees as tt
 from train import thesis_trees2 as t2
 from train.evaluate import EvalResult
 from train.mob_worlds import TypedWorlds, inverse_length_weights, rotation_types
+from train.policies import learning_nodes
+from train.rewards import fight_reward
 from train.tree_env import Pool
+from train.tree_learners import NodeLearner
+from train.tree_train import TreeConfig, TreeLearningSetup, make_tree_trainer
+
+WORLD = fake_fight_world()
+DQN = ex.dqn_algorithm(ex.budget_of("tiny")).replace(widths=(16,), learning_starts=16,
+                                                     batch_size=32)
+CONFIG = TreeConfig(num_worlds=8, rollout_steps=4, total_steps=8 * 4 * 4, updates_per_call=4,
+                    pool_size=8)
 
 
 class _State(NamedTuple):
@@ -79,19 +93,114 @@ def test_per_type_rows_split_the_missions_by_enemy():
     assert md.count("| 3 types |") == 3 and "**creeper: evaluation missions**" in md
 
 
-def test_combined_picks_the_best_fitting_policy_per_type():
-    results = [
+def _results():
+    return [
         _result("2 types", "dqn", "2 types", [9.0, 3.0, 1.0],
                 {"Control creeper": "2c", "Control skeleton zombie": "2sz"}),
         _result("3 types", "dqn", "3 types", [4.0, 8.0, 2.0],
                 {"Control creeper": "3c", "Control zombie": "3z", "Control skeleton": "3s"}),
-        _result("Observation", "dqn", "observation", [20.0, 20.0, 20.0], {"Control": "o"}),
+        _result("No type info", "dqn", "control turn", [9.0, 1.0, 0.5], {"Control": "n"}),
+        _result("Observation", "dqn", "observation", [6.0, 12.0, 1.5], {"Control": "o"}),
+        _result("Manual", "manual", "manual", [50.0, 50.0, 50.0]),
     ]
-    assert ex23._best_policy(results, "skeleton") == ("2 types", "Control skeleton zombie",
-                                                      "2sz")
-    assert ex23._best_policy(results, "zombie") == ("3 types", "Control zombie", "3z")
-    with pytest.raises(ex.ExperimentError, match="Combined needs at least one"):
-        ex23._best_policy(results[2:], "zombie")
+
+
+def test_combined_picks_per_type_among_all_trained_configurations():
+    results = _results()
+    sk = ex23.best_policy(results, "skeleton")
+    # 2 types and No type info tie on health 9; 2 types' reward (90) ties too: the first wins
+    assert (sk.configuration, sk.node, sk.params, sk.observes_type) == (
+        "2 types", "Control skeleton zombie", "2sz", False)
+    zo = ex23.best_policy(results, "zombie")
+    assert (zo.configuration, zo.node, zo.params, zo.observes_type) == (
+        "Observation", "Control", "o", True)
+    assert zo.health == 12.0 and zo.reward == 120.0
+    cr = ex23.best_policy(results, "creeper")
+    assert (cr.configuration, cr.params) == ("3 types", "3c")
+    # Manual is never a candidate (no policy); the candidates are the 4 trained rows
+    assert [c.configuration for c in ex23.type_candidates(results, "zombie")] == [
+        "2 types", "3 types", "No type info", "Observation"]
+    with pytest.raises(ex.ExperimentError, match="Combined needs at least one trained"):
+        ex23.best_policy(results[4:], "zombie")
+
+
+def test_newly_trained_creeper_policy_is_kept_only_when_its_selection_is_better():
+    others = ex23.type_candidates(_results(), "creeper")  # best: 3 types, health 2.0
+    worse = ex23.PolicyPick("Combined (new)", "Control creeper", "new", False, 1.9, 1e6)
+    assert ex23.pick_policy([worse, *others], "creeper").params == "3c"
+    better = ex23.PolicyPick("Combined (new)", "Control creeper", "new", False, 2.5, -1e6)
+    assert ex23.pick_policy([better, *others], "creeper") is better
+    same = ex23.PolicyPick("Combined (new)", "Control creeper", "new", False, 2.0, 20.0)
+    assert ex23.pick_policy([same, *others], "creeper") is same  # a full tie keeps the first
+
+
+def _obs_spaces(tree):
+    return {n.name: observation_space(n) for n in learning_nodes(tree)}
+
+
+def test_type_tree_observe_type_gives_those_nodes_observations_spaces():
+    plain = observation_space(t2.control_node(turn=True))
+    typed = observation_space(t2.control_node(turn=True, observe_type=True))
+    assert plain != typed
+    spaces3 = _obs_spaces(t2.type_tree(3, observe_type=frozenset({"zombie", "creeper"})))
+    assert spaces3 == {"Control creeper": typed, "Control zombie": typed,
+                       "Control skeleton": plain}
+    spaces2 = _obs_spaces(t2.type_tree(2, observe_type={"zombie"}))
+    assert spaces2 == {"Control creeper": plain, "Control skeleton zombie": typed}
+    assert all(s == plain for s in _obs_spaces(t2.type_tree(3)).values())
+    with pytest.raises(tt.ThesisTreeError, match=r"unknown enemy types \['spider'\]"):
+        t2.type_tree(3, observe_type={"spider", "zombie"})
+
+
+def test_combined_tree_observes_the_type_where_its_pick_does():
+    results = _results()
+    picks = {e: ex23.best_policy(results, e) for e in ("skeleton", "zombie", "creeper")}
+    spaces3 = _obs_spaces(ex23.combined_tree(picks))
+    typed = observation_space(t2.control_node(turn=True, observe_type=True))
+    assert [n for n, s in spaces3.items() if s == typed] == ["Control zombie"]
+
+
+def _setup(tree, names):
+    return TreeLearningSetup(tree, WORLD, {n: NodeLearner(DQN, fight_reward) for n in names},
+                             CONFIG, mission_reward=fight_reward)
+
+
+def test_observation_policy_imports_into_a_type_node_that_observes_the_type(tmp_path):
+    source = make_tree_trainer(_setup(t2.control_tree(turn=True, observe_type=True),
+                                      [t2.CONTROL_NODE]))
+    params = source.init_params(jax.random.key(3))[t2.CONTROL_NODE]
+    path = pol.export_policy(tmp_path / "observation.jbt", source, t2.CONTROL_NODE, params,
+                             configuration="Observation")
+    target = make_tree_trainer(_setup(t2.type_tree(3, observe_type={"zombie"}),
+                                      t2.type_node_names(3)))
+    loaded = pol.import_policy(path, target, "Control zombie")
+    for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(pol.PolicyError,
+                       match=r"does not fit node 'Control skeleton': observation space "
+                             r"Box\(shape=\(15,\)\) in the file, node 'Control skeleton' has "
+                             r"Box\(shape=\(12,\)\)"):
+        pol.import_policy(path, target, "Control skeleton")
+    # on zombie missions the imported node chooses exactly what Observation's node chooses
+    n = 256
+    obs = batch_obs(jax.random.key(1), n)
+    keys = jax.random.split(jax.random.key(2), n)
+
+    def chosen(trainer, p, node):
+        tick = jax.vmap(trainer.tree.tick, in_axes=(None, 0, 0, 0))
+        state = jax.vmap(lambda _: trainer.tree.init())(jnp.arange(n))
+        out = tick(trainer.greedy_params(p), state, obs, keys)
+        return (np.asarray(out.trace.learning[node].ticked),
+                np.asarray(out.trace.learning[node].action))
+
+    full = target.init_params(jax.random.key(4))
+    full["Control zombie"] = loaded
+    t_z, a_z = chosen(target, full, "Control zombie")
+    t_o, a_o = chosen(source, {t2.CONTROL_NODE: params}, t2.CONTROL_NODE)
+    zombie = np.asarray(obs["enemy_type"]) == t2.ENEMY_TYPES.index("zombie")
+    np.testing.assert_array_equal(t_z, t_o & zombie)
+    assert t_z.any()
+    np.testing.assert_array_equal(a_z[t_z], a_o[t_z])
 
 
 def test_claims_say_whether_combined_has_the_best_health():
