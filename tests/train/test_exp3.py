@@ -223,6 +223,8 @@ def test_run_exp3_tiny_writes_valid_tables(tmp_path):
     assert w["creeper"] > w["skeleton"]  # creeper missions are shorter
     for r in rows:
         assert set(r["per_type"]) == set(t2.ENEMY_TYPES)
-    assert "creeper: newly trained alone" in rows[-1]["note"]
+    note = rows[-1]["note"]  # the new creeper policy is kept or beaten; either way it is named
+    assert "creeper: " in note and "selection health" in note
+    assert "newly trained alone" in note or "over the newly trained creeper policy" in note
     for f in ("per_type.md", "per_type.json", "box_by_type_health.png", "table.md"):
         assert (tmp_path / f).exists()
