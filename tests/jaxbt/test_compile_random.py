@@ -98,6 +98,18 @@ def run_reference(tree: bt.CompiledTree, schedule: dict, keys: jax.Array, w: int
     return outs
 
 
+def assert_batched_equals_reference(tree: bt.CompiledTree, seed: int) -> tuple:
+    """jit(scan(vmap(tick))) over WORLDS worlds equals the reference world by world, tick by
+    tick; returns (schedule, keys, outputs) for further checks."""
+    schedule = random_schedule(np.random.default_rng(seed), TICKS, WORLDS)
+    keys = jax.random.split(jax.random.key(seed), (TICKS, WORLDS))
+    outs = jax.tree.map(np.asarray, jax.jit(run_compiled, static_argnums=0)(tree, schedule, keys))
+    for w in range(WORLDS):
+        for t, want in enumerate(run_reference(tree, schedule, keys, w)):
+            assert_tick_equal(tree, pick(outs, t, w), want, f"world {w} tick {t}")
+    return schedule, keys, outs
+
+
 @settings(deadline=None, max_examples=12,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(spec=tree_specs(40), seed=st.integers(0, 2**31 - 1))
@@ -122,12 +134,7 @@ def test_jitted_vmapped_scanned_equals_per_world(spec: tuple, seed: int) -> None
     """jit(scan(vmap(tick))) over several worlds equals the reference run world by world,
     and equals the eager unbatched tick."""
     tree = build(spec)
-    schedule = random_schedule(np.random.default_rng(seed), TICKS, WORLDS)
-    keys = jax.random.split(jax.random.key(seed), (TICKS, WORLDS))
-    outs = jax.tree.map(np.asarray, jax.jit(run_compiled, static_argnums=0)(tree, schedule, keys))
-    for w in range(WORLDS):
-        for t, want in enumerate(run_reference(tree, schedule, keys, w)):
-            assert_tick_equal(tree, pick(outs, t, w), want, f"world {w} tick {t}")
+    schedule, keys, outs = assert_batched_equals_reference(tree, seed)
     state = tree.init(keys[0, 0])
     for t in range(2):
         eager = tree.tick(None, state, {k: v[t, 0] for k, v in schedule.items()}, keys[t, 0])

@@ -17,7 +17,12 @@ from strategies import (
     example_obs,
     random_schedule,
 )
-from test_compile_random import TICKS, WORLDS, assert_tick_equal, pick, run_compiled, run_reference
+from test_compile_random import (
+    TICKS,
+    assert_batched_equals_reference,
+    assert_tick_equal,
+    run_reference,
+)
 
 import jaxbt as bt
 
@@ -57,13 +62,7 @@ def test_table_tick_equals_reference_every_tick(spec: tuple, seed: int) -> None:
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(spec=table_specs(30), seed=st.integers(0, 2**31 - 1))
 def test_table_tick_jitted_vmapped_equals_reference(spec: tuple, seed: int) -> None:
-    tree = build(spec)
-    schedule = random_schedule(np.random.default_rng(seed), TICKS, WORLDS)
-    keys = jax.random.split(jax.random.key(seed), (TICKS, WORLDS))
-    outs = jax.tree.map(np.asarray, jax.jit(run_compiled, static_argnums=0)(tree, schedule, keys))
-    for w in range(WORLDS):
-        for t, want in enumerate(run_reference(tree, schedule, keys, w)):
-            assert_tick_equal(tree, pick(outs, t, w), want, f"world {w} tick {t}")
+    assert_batched_equals_reference(build(spec), seed)
 
 
 def test_unsupported_kinds_use_the_scalar_tick() -> None:
