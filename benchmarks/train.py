@@ -293,7 +293,6 @@ def profile_ours(quick: bool) -> dict[str, Any]:
     128 gradient steps; FLOPs from the MLP sizes, cross-checked with XLA's count of one step."""
     import jax
     import jax.numpy as jnp
-    import optax
 
     from train import dqn, ppo
     from train.envs import ActionSpec
@@ -327,13 +326,13 @@ def profile_ours(quick: bool) -> dict[str, Any]:
     variants = [
         (name, config, flat)
         for name, config in ppo_configs.items()
-        for flat in (False, True)
+        for flat in (True, False)
     ]
     runs: dict[str, tuple[Any, Any]] = {}
     for name, config, flat in variants:
+        if not flat:  # clipping and Adam leaf by leaf instead of on one raveled vector
+            config, name = config.replace(flat_optimizer=False), f"{name}_per_leaf_adam"
         network, tx = ppo.make_network(config, spec), ppo.make_optimizer(config)
-        if flat:  # one concatenated parameter vector for clipping and Adam
-            tx, name = optax.flatten(tx), f"{name}_flat_adam"
         net = network.init(jax.random.key(0), jnp.zeros(4))
         opt = tx.init(net)
         tr = transitions(jax.random.key(1), (config.n_steps, config.num_envs))
@@ -398,7 +397,63 @@ def profile_ours(quick: bool) -> dict[str, Any]:
         "xla_mflop_per_grad_step": None if xla is None else xla / 1e6,
         "env_steps_per_s_bound": config.train_freq / seconds,
     }
+    # The dense layers' products alone at the same shapes: what no XLA update can go below.
+    for name, nets, extra in (
+        ("ppo_128x4x4", [[4, 64, 64, 2], [4, 64, 64, 1]], 0),
+        ("dqn_zoo", [[4, 256, 256, 2]], 1),
+    ):
+        p = out[name]
+        mb = p.get("minibatch", p.get("batch"))
+        seconds = dense_floor_seconds(nets, mb, p["grad_steps"], repeats, extra)
+        samples = p.get("samples", config.train_freq)
+        out[f"{name}_matmuls_only"] = {
+            "grad_steps": p["grad_steps"],
+            "minibatch": mb,
+            "update_ms": seconds * 1e3,
+            "us_per_grad_step": seconds / p["grad_steps"] * 1e6,
+            "gflops": p["gflops"] * p["update_ms"] / (seconds * 1e3),
+            "env_steps_per_s_bound": samples / seconds,
+        }
     return out
+
+
+def dense_floor_seconds(nets: list[list[int]], batch: int, grad_steps: int, repeats: int,
+                        extra_forward: int = 0) -> float:
+    """Seconds for just the matrix products of `grad_steps` gradient steps: each net's forward
+    and backward (dW and, below the first layer, dX) at `batch` rows, plus `extra_forward` more
+    forward passes of the first net (DQN's target), nothing else: no activations, loss or Adam.
+    XLA's own rate on these shapes, so a floor for any XLA implementation of the update."""
+    import jax
+
+    keys = jax.random.split(jax.random.key(5), 2 * len(nets) + 1)
+    weights = [[jax.random.normal(keys[i], (a, b)) / np.sqrt(a) for a, b in zip(s[:-1], s[1:],
+                                                                                 strict=False)]
+               for i, s in enumerate(nets)]
+    x = jax.random.normal(keys[-1], (batch, nets[0][0]))
+
+    def grad_step(ws, _):
+        new = []
+        for net_ws in ws:
+            acts, h = [], x
+            for w in net_ws:
+                acts.append(h)
+                h = h @ w
+            d, grads = h * 1e-3, []
+            for i in reversed(range(len(net_ws))):
+                grads.append(acts[i].T @ d)
+                if i:
+                    d = d @ net_ws[i].T
+            new.append([w - 1e-9 * g for w, g in zip(net_ws, reversed(grads), strict=True)])
+        h = x
+        for _ in range(extra_forward):
+            for w in ws[0]:
+                h = h @ w
+            new[0][0] = new[0][0] + 1e-12 * h.sum()
+        return new, None
+
+    fn = jax.jit(lambda ws: jax.lax.scan(grad_step, ws, None, length=grad_steps)[0])
+    jax.block_until_ready(fn(weights))
+    return _report.median_seconds(lambda: jax.block_until_ready(fn(weights)), repeats)
 
 
 def _xla_flops(fn, *args) -> float | None:
@@ -658,8 +713,15 @@ def main() -> None:
     parser.add_argument("--peer-time-cap", type=float, default=300.0,
                         help="full mode: most seconds a peer gets to reach 475 (its budget is "
                              "min(this, max(20x our time, its usual step budget's time)))")
+    parser.add_argument("--profile-only", action="store_true",
+                        help="only the profile of our updates, printed (BENCHMARKS.md untouched)")
     args = parser.parse_args()
     quick = args.quick
+    if args.profile_only:
+        import json
+
+        print(json.dumps({"profile": profile_ours(quick), "peak_gflops": cpu_peak_gflops()[0]}))
+        return
 
     import jax
 

@@ -44,6 +44,7 @@ class PPOConfig:
     widths: tuple[int, ...] = (64, 64)
     activation: str = "tanh"
     shared_torso: bool = False
+    flat_optimizer: bool = True  # clip and Adam over one concatenated vector: fewer, larger ops
     updates_per_call: int = 1
     max_resets_per_step: int | None = None
     eval_max_steps: int = 100_000
@@ -122,15 +123,20 @@ def make_network(config: PPOConfig, spec: ActionSpec) -> networks.ActorCritic:
 
 
 def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
-    """clip_by_global_norm then Adam, its rate linearly annealed to 0 over the run if asked."""
+    """clip_by_global_norm then Adam, its rate linearly annealed to 0 over the run if asked.
+
+    `flat_optimizer` runs both on the parameters raveled into one vector: the same arithmetic
+    (up to the global norm's summation order) in a handful of ops instead of a few per leaf,
+    which is what a small MLP's update costs on a CPU (`benchmarks/train.py` profiles both)."""
     if config.anneal_lr:
         steps = config.num_updates * config.update_epochs * config.num_minibatches
         lr = optax.linear_schedule(config.learning_rate, 0.0, steps)
     else:
         lr = config.learning_rate
-    return optax.chain(
+    tx = optax.chain(
         optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr, eps=config.adam_eps)
     )
+    return optax.flatten(tx) if config.flat_optimizer else tx
 
 
 def policy_step(
