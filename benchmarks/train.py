@@ -365,38 +365,43 @@ def profile_ours(quick: bool) -> dict[str, Any]:
             "env_steps_per_s_bound": config.batch_size / seconds,
         }
 
-    config = ours_dqn_same(256 * 8)
-    network, tx = dqn.make_network(config, spec), dqn.make_optimizer(config)
-    net = network.init(jax.random.key(0), jnp.zeros(4))
-    opt = tx.init(net)
-    batches = transitions(jax.random.key(3), (config.gradient_steps, config.batch_size))
+    for flat in (False, True):
+        config = ours_dqn_same(256 * 8).replace(flat_optimizer=flat)
+        name = "dqn_zoo_flat_adam" if flat else "dqn_zoo"
+        network, tx = dqn.make_network(config, spec), dqn.make_optimizer(config)
+        net = network.init(jax.random.key(0), jnp.zeros(4))
+        opt = tx.init(net)
+        batches = transitions(jax.random.key(3), (config.gradient_steps, config.batch_size))
 
-    def dqn_steps(net, opt, batches):
-        def step(carry, batch):
-            p, o = carry
-            p, o, m = dqn.update_from_batch(network, spec, config, tx, p, net, o, batch)
-            return (p, o), m["loss"]
+        def dqn_steps(net, opt, batches, network=network, tx=tx, config=config):
+            def step(carry, batch):
+                p, o = carry
+                p, o, m = dqn.update_from_batch(network, spec, config, tx, p, net, o, batch)
+                return (p, o), m["loss"]
 
-        return jax.lax.scan(step, (net, opt), batches)
+            return jax.lax.scan(step, (net, opt), batches)
 
-    fn = jax.jit(dqn_steps)
-    jax.block_until_ready(fn(net, opt, batches))
-    seconds = _report.median_seconds(lambda: jax.block_until_ready(fn(net, opt, batches)), repeats)
-    flops = config.gradient_steps * dqn_flops_per_grad_step(config.batch_size)
-    one = jax.tree.map(lambda x: x[0], batches)
-    xla = _xla_flops(
-        lambda n, o, b: dqn.update_from_batch(network, spec, config, tx, n, n, o, b), net, opt, one
-    )
-    out["dqn_zoo"] = {
-        "grad_steps": config.gradient_steps,
-        "batch": config.batch_size,
-        "update_ms": seconds * 1e3,
-        "us_per_grad_step": seconds / config.gradient_steps * 1e6,
-        "gflops": flops / seconds / 1e9,
-        "model_mflop_per_grad_step": flops / config.gradient_steps / 1e6,
-        "xla_mflop_per_grad_step": None if xla is None else xla / 1e6,
-        "env_steps_per_s_bound": config.train_freq / seconds,
-    }
+        fn = jax.jit(dqn_steps)
+        jax.block_until_ready(fn(net, opt, batches))
+        seconds = _report.median_seconds(
+            lambda fn=fn, net=net, opt=opt, batches=batches: jax.block_until_ready(
+                fn(net, opt, batches)), repeats)
+        flops = config.gradient_steps * dqn_flops_per_grad_step(config.batch_size)
+        one = jax.tree.map(lambda x: x[0], batches)
+        xla = _xla_flops(
+            lambda n, o, b, network=network, tx=tx, config=config: dqn.update_from_batch(
+                network, spec, config, tx, n, n, o, b), net, opt, one
+        ) if not flat else None
+        out[name] = {
+            "grad_steps": config.gradient_steps,
+            "batch": config.batch_size,
+            "update_ms": seconds * 1e3,
+            "us_per_grad_step": seconds / config.gradient_steps * 1e6,
+            "gflops": flops / seconds / 1e9,
+            "model_mflop_per_grad_step": flops / config.gradient_steps / 1e6,
+            "xla_mflop_per_grad_step": None if xla is None else xla / 1e6,
+            "env_steps_per_s_bound": config.train_freq / seconds,
+        }
     # The dense layers' products alone at the same shapes: what no XLA update can go below.
     for name, nets, extra in (
         ("ppo_128x4x4", [[4, 64, 64, 2], [4, 64, 64, 1]], 0),

@@ -47,6 +47,7 @@ class DQNConfig:
     double_q: bool = True
     dueling: bool = True
     max_grad_norm: float = 10.0
+    flat_optimizer: bool = False  # one raveled vector: faster for 64-64, slower for 256-256
     adam_eps: float = 1e-8
     huber_delta: float | None = 1.0  # None: squared error (0.5 * td^2)
     widths: tuple[int, ...] = (64, 64)
@@ -132,15 +133,18 @@ def make_network(config: DQNConfig, spec: ActionSpec) -> networks.QNetwork:
 
 
 def make_optimizer(config: DQNConfig) -> optax.GradientTransformation:
-    """clip_by_global_norm then Adam, at a constant rate or annealed linearly to 0."""
+    """clip_by_global_norm then Adam, at a constant rate or annealed linearly to 0; on the
+    raveled parameters when `flat_optimizer` (fewer ops, the same arithmetic, but a copy of
+    every parameter each step, which costs more than it saves for a 256-256 network)."""
     lr: Any = config.learning_rate
     if config.anneal_lr:
         learning_updates = config.num_updates - config.learning_starts // config.steps_per_update
         steps = max(learning_updates, 1) * config.gradient_steps
         lr = optax.linear_schedule(config.learning_rate, 0.0, steps)
-    return optax.chain(
+    tx = optax.chain(
         optax.clip_by_global_norm(config.max_grad_norm), optax.adam(lr, eps=config.adam_eps)
     )
+    return optax.flatten(tx) if config.flat_optimizer else tx
 
 
 def epsilon_at(config: DQNConfig, env_steps: jax.Array) -> jax.Array:
