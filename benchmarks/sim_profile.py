@@ -28,11 +28,10 @@ import jax.numpy as jnp  # noqa: E402
 
 import sims  # noqa: E402
 from sims import arrows as arrows_lib  # noqa: E402
-from sims import (
-    blocks,  # noqa: E402
-    )
+from sims import blocks  # noqa: E402
 from sims import mobs as mobs_lib  # noqa: E402
 from sims.agent import apply_settings, apply_turning, walk  # noqa: E402
+from sims.noise import tick_uniform  # noqa: E402
 
 step_lib = importlib.import_module("sims.step")  # the package exports the function `step`
 obs_lib = importlib.import_module("sims.observe")
@@ -91,15 +90,16 @@ def parts() -> dict[str, tuple[Callable, bool]]:
         "eye ray (look)": (lambda w, c, p: step_lib.look(w, w.agent, p), False),
         "melee": (lambda w, c, p: step_lib._melee(w, w.agent, jnp.zeros(w.mobs.alive.shape),
                                                   p)[:3], False),
-        "agent motion (walk)": (lambda w, c, p: walk(w.grid, w.agent, c, p), False),
+        "agent motion (walk)": (lambda w, c, p: walk(w.columns, w.agent, c, p), False),
         "placement test": (lambda w, c, p: blocks.placement(
             w.grid, w.agent, w.aim, c["place"], box(w.agent), mobs_lib.boxes(w.mobs),
             w.mobs.alive), False),
         "dropped items": (lambda w, c, p: blocks.update_drops(w.grid, w.drops, w.agent), False),
-        "mobs": (lambda w, c, p: mobs_lib.act(w.grid, w.mobs, w.agent.pos, w.tick, p), False),
+        "mobs": (lambda w, c, p: mobs_lib.act(w.grid, w.columns, w.mobs, w.agent.pos, w.tick,
+                                              p), False),
         "arrows": (lambda w, c, p: arrows_lib.fly(w.grid, w.arrows, *box(w.agent), p), False),
-        "per-tick noise (fold_in + uniform)": (lambda w, c, p: jax.random.uniform(
-            jax.random.fold_in(w.key, w.tick), (4,)), False),
+        "per-tick noise (tick_uniform)": (lambda w, c, p: tick_uniform(  # tick moves with pos
+            w.key, w.tick + (1e6 * w.agent.pos[0]).astype(jnp.int32), 4), False),
         "one grid gather": (lambda w, c, p: w.grid.reshape(-1)[
             jnp.clip(jnp.floor(w.agent.pos[0]).astype(jnp.int32), 0, 20)], False),
         "whole-grid pass (sum)": (lambda w, c, p: jnp.sum(w.grid.astype(jnp.int32)), False),

@@ -9,7 +9,7 @@ world = sims.step(world, sims.commands.target_enemy(), params)
 from sims import commands, constants
 from sims.observe import OBS_KEYS, observe
 from sims.pool import make_pool, reset_done
-from sims.scenarios import SCENARIOS, ScenarioError, make_scenario, reset
+from sims.scenarios import SCENARIOS, ScenarioError, make_scenario, reset, with_grid
 from sims.state import Params, StaticParams, World
 from sims.step import step
 
@@ -28,4 +28,5 @@ __all__ = [
     "reset",
     "reset_done",
     "step",
+    "with_grid",
 ]

@@ -59,8 +59,9 @@ def apply_turning(
     )
 
 
-def walk(grid: jax.Array, agent: Agent, command: Command, params: Params) -> Agent:
-    """One tick of motion: the settings' walk (slow when asked), knock-back, jump, gravity."""
+def walk(columns: jax.Array, agent: Agent, command: Command, params: Params) -> Agent:
+    """One tick of motion: the settings' walk (slow when asked), knock-back, jump, gravity,
+    colliding with the solid cells of the world's column masks (`World.columns`)."""
     fwd, right = heading(agent.yaw)
     wish = agent.forward.astype(jnp.float32) * fwd + agent.strafe.astype(jnp.float32) * right
     wish = wish / jnp.maximum(jnp.linalg.norm(wish), 1.0)
@@ -68,7 +69,7 @@ def walk(grid: jax.Array, agent: Agent, command: Command, params: Params) -> Age
     vy = jnp.where(command["jump"] & agent.on_ground, params.jump_velocity, agent.vel[1])
     vy = jnp.where(vy == 0, -1e-3, vy)  # a resting body probes the ground below it
     delta = jnp.stack([wish[0] * speed + agent.vel[0], vy, wish[1] * speed + agent.vel[2]])
-    pos, hit = move_box(grid, agent.pos, delta, const.AGENT_HALF_WIDTH, const.AGENT_HEIGHT)
+    pos, hit = move_box(columns, agent.pos, delta, const.AGENT_HALF_WIDTH, const.AGENT_HEIGHT)
     landed = hit[1] & (delta[1] < 0)
     vy = jnp.where(hit[1], 0.0, vy)
     friction = jnp.where(landed, const.GROUND_FRICTION, 0.91)

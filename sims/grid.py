@@ -58,6 +58,42 @@ def write_cell(grid: jax.Array, index: jax.Array, value: jax.Array, do: jax.Arra
     )
 
 
+def column_dtype(height: int) -> jnp.dtype:
+    """The smallest unsigned dtype with a bit per cell of a column `height` cells tall."""
+    if height > 32:
+        raise ValueError(f"grid height {height} exceeds 32 cells (one uint32 bit per cell)")
+    return jnp.dtype(jnp.uint8 if height <= 8 else jnp.uint16 if height <= 16 else jnp.uint32)
+
+
+def solid_columns(grid: jax.Array) -> jax.Array:
+    """(X, Z) bit masks over y of the solid cells of each column (bit y set: grid[x, y, z] is
+    solid). A whole-grid pass: for building worlds; `step` keeps the masks in step with the grid
+    through `write_block`."""
+    Y = grid.shape[1]
+    dtype = column_dtype(Y)
+    solid = (grid != const.Block.AIR) & (grid != const.Block.DOOR)
+    bits = jnp.left_shift(jnp.uint32(1), jnp.arange(Y, dtype=jnp.uint32))
+    masks = jnp.sum(jnp.where(solid, bits[None, :, None], jnp.uint32(0)), axis=1, dtype=jnp.uint32)
+    return masks.astype(dtype)
+
+
+def write_block(
+    grid: jax.Array, columns: jax.Array, index: jax.Array, value: jax.Array, do: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """`write_cell` that also updates the cell's bit in the column masks (`solid_columns`)."""
+    _, Y, Z = grid.shape
+    x, y, z = index // (Y * Z), (index // Z) % Y, index % Z
+    col = x * Z + z
+    flat = columns.reshape(-1)
+    bit = jnp.left_shift(jnp.uint32(1), jnp.clip(y, 0, Y - 1).astype(jnp.uint32))
+    old = flat[jnp.clip(col, 0, flat.shape[0] - 1)].astype(jnp.uint32)
+    solid = (value != const.Block.AIR) & (value != const.Block.DOOR)
+    new = jnp.where(solid, old | bit, old & ~bit).astype(columns.dtype)
+    target = jnp.where(do, col, flat.shape[0])
+    columns = flat.at[target].set(new, mode="drop").reshape(columns.shape)
+    return write_cell(grid, index, value, do), columns
+
+
 def _shift(window: jax.Array, shift: jax.Array, axis: int, fill: jax.Array, max_shift: int):
     """window[i + shift] along `axis` for every i, `fill` where i + shift leaves the window."""
     n = window.shape[axis]

@@ -45,9 +45,15 @@ def boxes(mobs: Mobs) -> tuple[jax.Array, jax.Array]:
 
 
 def act(
-    grid: jax.Array, mobs: Mobs, agent_pos: jax.Array, tick: jax.Array, params: Params
+    grid: jax.Array,
+    columns: jax.Array,
+    mobs: Mobs,
+    agent_pos: jax.Array,
+    tick: jax.Array,
+    params: Params,
 ) -> tuple[Mobs, MobAttacks]:
-    """One tick of every mob: choose a walk, move with collision, attack the agent."""
+    """One tick of every mob: choose a walk, move with collision (`columns`: the world's solid
+    column masks), attack the agent."""
     kind = mobs.kind
     to_agent = agent_pos[None, :] - mobs.pos
     dist_h = jnp.sqrt(to_agent[:, 0] ** 2 + to_agent[:, 2] ** 2)
@@ -83,7 +89,7 @@ def act(
     )
     delta = jnp.where(mobs.alive[:, None], delta, 0.0)
     move = jax.vmap(move_box, in_axes=(None, 0, 0, None, 0))
-    pos, hit = move(grid, mobs.pos, delta, const.MOB_HALF_WIDTH, take(MOB_HEIGHT, kind))
+    pos, hit = move(columns, mobs.pos, delta, const.MOB_HALF_WIDTH, take(MOB_HEIGHT, kind))
     landed = hit[:, 1] & (delta[:, 1] < 0)
     vy = jnp.where(hit[:, 1], 0.0, vy)
     friction = jnp.where(landed, const.GROUND_FRICTION, 0.91)

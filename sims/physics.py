@@ -13,18 +13,16 @@ _GAP = 1e-3  # a blocked box stops this far short of the block face
 MAX_STEP = 0.45  # blocks a body may move horizontally per tick, so the 3x3 column window covers it
 
 
-def solid_columns(grid: jax.Array, pos: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """The 3x3 block columns around `pos` as solid-block bit masks over y (uint32 (3, 3)) and the
-    window's corner cell (x, z). One slice of the grid serves every collision test of a tick."""
-    X, Y, Z = grid.shape
+def column_window(columns: jax.Array, pos: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The 3x3 solid-column bit masks around `pos` (uint32 (3, 3), from the world's (X, Z)
+    `columns`, `sims.grid.solid_columns`) and the window's corner cell (x, z). One 9-element
+    slice serves every collision test of a tick."""
+    X, Z = columns.shape
     bx = jnp.floor(pos[0]).astype(jnp.int32)
     bz = jnp.floor(pos[2]).astype(jnp.int32)
     ox, oz = jnp.clip(bx - 1, 0, X - 3), jnp.clip(bz - 1, 0, Z - 3)
-    window = jax.lax.dynamic_slice(grid, (ox, jnp.int32(0), oz), (3, Y, 3))
-    solid = (window != const.Block.AIR) & (window != const.Block.DOOR)
-    bits = jnp.left_shift(jnp.uint32(1), jnp.arange(Y, dtype=jnp.uint32))
-    cols = jnp.sum(jnp.where(solid, bits[None, :, None], jnp.uint32(0)), axis=1, dtype=jnp.uint32)
-    return cols, jnp.stack([ox, oz])
+    window = jax.lax.dynamic_slice(columns, (ox, oz), (3, 3)).astype(jnp.uint32)
+    return window, jnp.stack([ox, oz])
 
 
 def _y_bits(lo: jax.Array, hi: jax.Array) -> jax.Array:
@@ -85,14 +83,15 @@ def _sweep_axis(cols, origin, pos, delta, axis, half_width, height):
 
 
 def move_box(
-    grid: jax.Array, pos: jax.Array, delta: jax.Array, half_width: float, height: jax.Array
+    columns: jax.Array, pos: jax.Array, delta: jax.Array, half_width: float, height: jax.Array
 ) -> tuple[jax.Array, jax.Array]:
-    """Move a box (feet centre `pos`) by `delta`, y first then x then z, as Minecraft does.
+    """Move a box (feet centre `pos`) by `delta`, y first then x then z, as Minecraft does,
+    against the solid cells of the (X, Z) column masks `columns` (`sims.grid.solid_columns`).
 
     Horizontal steps are clipped to MAX_STEP. Returns the new position and per-axis collision
     flags (3,) bool; `hit[1] & (delta[1] < 0)` means the box landed on a block.
     """
-    cols, origin = solid_columns(grid, pos)
+    cols, origin = column_window(columns, pos)
     delta = jnp.stack(
         [jnp.clip(delta[0], -MAX_STEP, MAX_STEP), delta[1], jnp.clip(delta[2], -MAX_STEP, MAX_STEP)]
     )

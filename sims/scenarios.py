@@ -13,7 +13,7 @@ import jax.numpy as jnp
 
 from sims import constants as const
 from sims import worldgen
-from sims.grid import block_at
+from sims.grid import block_at, solid_columns
 from sims.state import Agent, Aim, Arrows, Drops, Events, Mobs, Params, StaticParams, World
 from sims.step import look
 
@@ -212,6 +212,12 @@ def _generate(key: jax.Array, params: Params, static: StaticParams):
     return grid, agent, yaw, enemy, jnp.asarray(True)
 
 
+def with_grid(world: World, grid: jax.Array) -> World:
+    """`world` with its grid replaced by `grid` and the solid-column masks rebuilt to match."""
+    grid = jnp.asarray(grid, world.grid.dtype)
+    return world.replace(grid=grid, columns=solid_columns(grid))
+
+
 def reset(
     key: jax.Array, params: Params, static: StaticParams, mission: jax.Array | int = 0
 ) -> World:
@@ -244,6 +250,7 @@ def reset(
     f, b = jnp.asarray(0.0, f32), jnp.asarray(False)
     world = World(
         grid=grid,
+        columns=solid_columns(grid),
         agent=agent,
         mobs=mobs,
         arrows=arrows,

@@ -99,9 +99,14 @@ class Events:
 
 @struct.dataclass
 class World:
-    """One world: grid, agent, entity pools, mission bookkeeping."""
+    """One world: grid, agent, entity pools, mission bookkeeping.
+
+    `columns` caches which cells of the grid are solid, one bit per cell, so collision reads 9
+    numbers instead of a 3 x Y x 3 block window; `step` updates it with every block it writes.
+    Code that replaces the grid must replace the masks too: `sims.with_grid(world, grid)`."""
 
     grid: jax.Array  # i8 (X, Y, Z) block ids
+    columns: jax.Array  # uint8/16/32 (X, Z) solid cells of each column, bit y (grid.solid_columns)
     agent: Agent
     mobs: Mobs
     arrows: Arrows

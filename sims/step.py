@@ -18,7 +18,8 @@ from sims.agent import apply_settings, apply_turning, eye, walk
 from sims.combat import apply_damage, cooldown_scale, knockback_velocity
 from sims.commands import Command
 from sims.crafting import craft
-from sims.grid import unflat_index, write_cell
+from sims.grid import unflat_index, write_block
+from sims.noise import tick_uniform
 from sims.physics import look_vector
 from sims.ray import cast, flat_cell, ray_box
 from sims.state import Agent, Aim, Events, Params, World
@@ -132,18 +133,20 @@ def _advance(world: World, command: Command, params: Params) -> World:
     agent = agent.replace(inventory=inventory)
     write_index = jnp.where(mined, aim.cell, place_index)
     write_value = jnp.where(mined, const.Block.AIR, agent.selected)
-    grid = write_cell(world.grid, write_index, write_value, (mined | placed) & ~world.mission_over)
+    grid, columns = write_block(
+        world.grid, world.columns, write_index, write_value, (mined | placed) & ~world.mission_over
+    )
     bp_match = params.blueprint_cells == write_index
     blueprint_done = jnp.where(
         bp_match & (mined | placed), params.blueprint_blocks == write_value, world.blueprint_done
     )
 
-    agent = walk(grid, agent, command, params)
+    agent = walk(columns, agent, command, params)
     drops, agent = blocks.update_drops(grid, drops, agent)
 
     mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
-    mobs, attacks = mobs_lib.act(grid, mobs, agent.pos, world.tick, params)
-    u = jax.random.uniform(jax.random.fold_in(world.key, world.tick), (4,))
+    mobs, attacks = mobs_lib.act(grid, columns, mobs, agent.pos, world.tick, params)
+    u = tick_uniform(world.key, world.tick, 4)  # = uniform(fold_in(key, tick), (4,))
     noise = (u[:3] - 0.5) * 3.4641  # unit-variance spread (MC uses a gaussian)
     arrows = world.arrows
     for m in range(mobs.alive.shape[0]):
@@ -190,6 +193,7 @@ def _advance(world: World, command: Command, params: Params) -> World:
     )
     return World(
         grid=grid,
+        columns=columns,
         agent=agent,
         mobs=mobs,
         arrows=arrows,
@@ -215,5 +219,6 @@ def step(world: World, command: Command, params: Params) -> World:
     new = _advance(world, command, params)
     frozen = world.mission_over
     old = world.replace(events=empty_events())
-    keep = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), old.replace(grid=new.grid), new)
+    old = old.replace(grid=new.grid, columns=new.columns)  # their writes already skip frozen worlds
+    keep = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), old, new)
     return keep

@@ -124,7 +124,7 @@ def test_skeleton_arrows_hurt_in_the_open_but_not_behind_a_wall():
     step_dir = np.sign(e - a)
     x = a[0] + 2 * step_dir[0]
     grid[x, 1:6, :] = const.Block.WALL
-    walled = world.replace(grid=jnp.asarray(grid))
+    walled = sims.with_grid(world, grid)
     for _ in range(300):
         walled = STEP(walled, commands.noop(), params)
     assert float(walled.agent.health) == 20.0

@@ -8,6 +8,7 @@ from _worlds import batched_reset, overlaps_solid, random_rollout, scenario
 import sims
 from sims import commands
 from sims import constants as const
+from sims.grid import solid_columns
 from sims.physics import move_box
 
 B, T = 8, 120
@@ -67,7 +68,7 @@ def test_move_box_agrees_with_reference_on_free_moves():
             continue
         delta = rng.uniform(-0.4, 0.4, 3)
         got, hit = MOVE(
-            jnp.asarray(grid),
+            solid_columns(jnp.asarray(grid)),
             jnp.asarray(pos, jnp.float32),
             jnp.asarray(delta, jnp.float32),
             0.3,

@@ -27,7 +27,7 @@ def _flat_world(world: sims.World, pos=(12.5, 1.0, 6.5), yaw=0.0, pitch=0.0) -> 
     agent = world.agent.replace(pos=jnp.asarray(pos, jnp.float32), yaw=jnp.float32(yaw),
                                 pitch=jnp.float32(pitch))
     mobs = world.mobs.replace(alive=jnp.zeros_like(world.mobs.alive))
-    return world.replace(grid=jnp.asarray(grid), agent=agent, mobs=mobs)
+    return sims.with_grid(world, grid).replace(agent=agent, mobs=mobs)
 
 
 def test_top_blocks_match_a_column_loop():
@@ -61,7 +61,7 @@ def test_placed_block_changes_exactly_its_cell(world):
     Y = w.grid.shape[1]
     grid = np.asarray(w.grid).copy()
     grid[cx, Y - 1, cz] = Block.PLANKS
-    after = render.map_image(w.replace(grid=jnp.asarray(grid)), scale=scale)
+    after = render.map_image(sims.with_grid(w, grid), scale=scale)
     changed = np.any(before != after, axis=-1)
     expected = np.zeros_like(changed)
     expected[cz * scale:(cz + 1) * scale, cx * scale:(cx + 1) * scale] = True
@@ -76,7 +76,7 @@ def test_elevation_shows_the_nearest_block_from_a_section(world):
     grid = np.asarray(w.grid).copy()
     grid[5, 3, 2] = Block.LOG  # in front of the section: cut away
     grid[5, 3, 10] = Block.PLANKS
-    img = render.elevation_image(w.replace(grid=jnp.asarray(grid)), scale=scale, start=4)
+    img = render.elevation_image(sims.with_grid(w, grid), scale=scale, start=4)
     Y = grid.shape[1]
     row, col = (Y - 1 - 3) * scale, 5 * scale
     shade = 1.0 - 0.5 * (10 - 4) / (grid.shape[2] - 4 - 1)
@@ -115,7 +115,7 @@ def test_first_person_wall_matches_brute_force(world):
     w = _flat_world(world, pos=(12.5, 1.0, 6.5))
     grid = np.asarray(w.grid).copy()
     grid[:, 1:, 9] = Block.STONE  # a wall 2.5 blocks ahead, across the whole arena
-    w = w.replace(grid=jnp.asarray(grid))
+    w = sims.with_grid(w, grid)
     h, wd, fov, far = 24, 32, 70.0, 12.0
     label, dist, _ = render.first_person_labels(w, h, wd, fov, max_distance=far)
     eye = np.asarray(w.agent.pos) + np.array([0.0, constants.AGENT_EYE, 0.0])
