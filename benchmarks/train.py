@@ -422,6 +422,51 @@ def profile_ours(quick: bool) -> dict[str, Any]:
     return out
 
 
+def compile_breakdown() -> dict[str, float]:
+    """CPU seconds XLA spends compiling the pieces of our best-settings PPO run (fresh process
+    state aside, each lowered program compiled once, no persistent cache): CartPole's own step
+    with auto-reset in a scan (gymnax's code alone, the least any trainer on it compiles), our
+    init, our update chunk, and a trivial program (the fixed cost of one compile)."""
+    import gymnax
+    import jax
+    import jax.numpy as jnp
+
+    from train import ppo
+
+    env, params = cartpole()
+    config = ppo.PPOConfig.cartpole()
+    trainer = ppo.make_train(config, env, params)
+    state = jax.eval_shape(trainer.init, jax.random.key(0))
+    raw, raw_params = gymnax.make("CartPole-v1")
+    n, t = config.num_envs, config.n_steps
+
+    def env_alone(key):
+        _, s = jax.vmap(raw.reset, (0, None))(jax.random.split(key, n), raw_params)
+
+        def body(s, key):
+            _, s, r, *_ = jax.vmap(raw.step, (0, 0, 0, None))(
+                jax.random.split(key, n), s, jnp.zeros(n, jnp.int32), raw_params)
+            return s, r
+
+        return jax.lax.scan(body, s, jax.random.split(key, t))
+
+    programs = {
+        "trivial program": (lambda x: x + 1, (1.0,)),
+        "gymnax CartPole step+reset scan alone": (env_alone, (jax.random.key(0),)),
+        "our init (network, optimiser, envs)": (trainer.init, (jax.random.key(0),)),
+        "our update chunk (rollout + GAE + epochs)": (trainer.update, (state,)),
+    }
+    out = {}
+    with tempfile.TemporaryDirectory() as empty:
+        jax.config.update("jax_compilation_cache_dir", empty)
+        for name, (fn, args) in programs.items():
+            lowered = jax.jit(fn).trace(*args).lower()
+            start = time.process_time()
+            lowered.compile()
+            out[name] = time.process_time() - start
+    return out
+
+
 def dense_floor_seconds(nets: list[list[int]], batch: int, grad_steps: int, repeats: int,
                         extra_forward: int = 0) -> float:
     """Seconds for just the matrix products of `grad_steps` gradient steps: each net's forward
@@ -606,7 +651,8 @@ def fmt(x, digits=3) -> str:
 
 
 def markdown(
-    same: dict, best: dict, profile: dict, peak: tuple[float, str], budgets: dict, notes: list[str]
+    same: dict, best: dict, profile: dict, peak: tuple[float, str], budgets: dict, notes: list[str],
+    compiles: dict[str, float] | None = None,
 ) -> str:
     lines = [
         "## Training: PPO and DQN on CartPole-v1 beside Stable-Baselines3 and sbx",
@@ -672,9 +718,45 @@ def markdown(
             f"XLA counts "
             f"{dq['xla_mflop_per_grad_step']:.1f}."
         )
+    lines += floors_text(same, best, profile, peak, compiles or {})
     if notes:
         lines += ["", "Notes: " + " ".join(notes)]
     return "\n".join(lines)
+
+
+def floors_text(same: dict, best: dict, profile: dict, peak: tuple[float, str],
+                compiles: dict[str, float]) -> list[str]:
+    """What bounds each target, from this run's measurements."""
+    lines = ["", "Floors (what bounds each target, from the figures above):", ""]
+    for algo, name, peer, goal, flops_per_env_step in (
+        ("PPO", "ppo_128x4x4", "sb3_ppo", 50, 4 * ppo_flops_per_sample_step()),
+        ("DQN", "dqn_zoo", "sb3_dqn", 3, 128 * dqn_flops_per_grad_step(64) / 256),
+    ):
+        mm, full, sb3 = profile.get(f"{name}_matmuls_only"), profile.get(name), same.get(peer)
+        if not (mm and full and sb3):
+            continue
+        need = goal * sb3.steps_per_s
+        mm_ratio = mm["env_steps_per_s_bound"] / sb3.steps_per_s
+        lines.append(
+            f"- {algo} at {goal}x SB3 needs {fmt(need)} env steps/s. Its update alone allows "
+            f"{fmt(full['env_steps_per_s_bound'])}; the dense layers' matrix products alone, at "
+            f"XLA's own rate on these shapes ({fmt(mm['gflops'])} GFLOP/s), allow "
+            f"{fmt(mm['env_steps_per_s_bound'])} = {mm_ratio:.0f}x SB3, with the rollout, "
+            f"activations, loss and Adam free; at the machine's fp32 "
+            f"peak they would allow {fmt(peak[0] * 1e9 / flops_per_env_step)}."
+        )
+    if compiles:
+        parts = ", ".join(f"{k} {v:.1f} s" for k, v in compiles.items())
+        lines.append(f"- Cold time to 475 is compile-bound. CPU seconds of XLA compiling "
+                     f"(empty cache): {parts}.")
+        for algo in ("ppo", "dqn"):
+            peer = best.get(f"sb3_{algo}")
+            if peer and peer.seconds_to_475:
+                lines.append(
+                    f"  SB3 {algo.upper()} reached 475 in {fmt(peer.seconds_to_475)} s, so 20x "
+                    f"shorter is {fmt(peer.seconds_to_475 / 20)} s."
+                )
+    return lines
 
 
 def ratio_text(same: dict, best: dict) -> str:
@@ -826,7 +908,10 @@ def main() -> None:
                      f"{os.cpu_count()} cores (ratios are taken within this one process).")
     profile = profile_ours(quick)
     peak = cpu_peak_gflops()
-    _report.write_section("train", markdown(same, best, profile, peak, budgets, notes))
+    log("compile breakdown")
+    compiles = compile_breakdown()
+    jax.config.update("jax_compilation_cache_dir", cache_dir)
+    _report.write_section("train", markdown(same, best, profile, peak, budgets, notes, compiles))
 
     keys = list(same)
     for lib in ("sb3",):
