@@ -457,14 +457,23 @@ def compile_breakdown() -> dict[str, float]:
         "our update chunk (rollout + GAE + epochs)": (trainer.update, (state,)),
     }
     out = {}
-    with tempfile.TemporaryDirectory() as empty:
-        jax.config.update("jax_compilation_cache_dir", empty)
-        for name, (fn, args) in programs.items():
-            lowered = jax.jit(fn).trace(*args).lower()
-            start = time.process_time()
-            lowered.compile()
-            out[name] = time.process_time() - start
+    for name, (fn, args) in programs.items():
+        lowered = jax.jit(fn).trace(*args).lower()
+        start = time.process_time()
+        lowered.compile()
+        out[name] = time.process_time() - start
     return out
+
+
+def compile_breakdown_in_subprocess() -> dict[str, float]:
+    """`compile_breakdown` in a fresh process without a persistent cache (this one has one)."""
+    import json
+    import subprocess
+
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    done = subprocess.run([sys.executable, __file__, "--compile-breakdown"], env=env,
+                          capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def dense_floor_seconds(nets: list[list[int]], batch: int, grad_steps: int, repeats: int,
@@ -802,8 +811,15 @@ def main() -> None:
                              "min(this, max(20x our time, its usual step budget's time)))")
     parser.add_argument("--profile-only", action="store_true",
                         help="only the profile of our updates, printed (BENCHMARKS.md untouched)")
+    parser.add_argument("--compile-breakdown", action="store_true",
+                        help="only print compile_breakdown() as JSON (run without a cache)")
     args = parser.parse_args()
     quick = args.quick
+    if args.compile_breakdown:
+        import json
+
+        print(json.dumps(compile_breakdown()))
+        return
     if args.profile_only:
         import json
 
@@ -909,8 +925,7 @@ def main() -> None:
     profile = profile_ours(quick)
     peak = cpu_peak_gflops()
     log("compile breakdown")
-    compiles = compile_breakdown()
-    jax.config.update("jax_compilation_cache_dir", cache_dir)
+    compiles = compile_breakdown_in_subprocess()
     _report.write_section("train", markdown(same, best, profile, peak, budgets, notes, compiles))
 
     keys = list(same)
