@@ -256,7 +256,12 @@ def ours_throughput(make_train, config, repeats: int) -> Result:
     return res
 
 
-def ours_to_target(make_train, config, eval_every_updates: int) -> Result:
+FAST_COMPILE = {"xla_backend_optimization_level": 1}
+"""XLA options for the `_o1` runs: LLVM at O1, a third less compiling, the same run time."""
+
+
+def ours_to_target(make_train, config, eval_every_updates: int,
+                   compiler_options: dict | None = None) -> Result:
     """Train chunk by chunk, checking the greedy return; the clock stops during evaluations."""
     import jax
 
@@ -265,8 +270,8 @@ def ours_to_target(make_train, config, eval_every_updates: int) -> Result:
     trainer = make_train(config, env, params)
     evaluate = trainer.evaluate
     start = time.perf_counter()
-    state = jax.jit(trainer.init)(jax.random.key(0))
-    update = jax.jit(trainer.update, donate_argnums=0)
+    state = jax.jit(trainer.init, compiler_options=compiler_options)(jax.random.key(0))
+    update = jax.jit(trainer.update, donate_argnums=0, compiler_options=compiler_options)
     paused, res = 0.0, Result()
     for chunk in range(trainer.num_updates // eval_every_updates):
         state, _ = update(state)
@@ -689,7 +694,8 @@ def markdown(
         f"{CHECK_EPISODES} episodes (evaluation off the clock; compilation on it). Ours: "
         "`PPOConfig.cartpole()`, `DQNConfig.cartpole()`, seed 0, `cold` = empty compilation "
         "cache, `warm` = the same run again in a fresh trainer with the persistent XLA cache "
-        "filled by the cold run (tracing and lowering still on the clock). SB3/sbx: rl-zoo "
+        "filled by the cold run (tracing and lowering still on the clock), `cold_o1` = cold "
+        f"again with XLA options {FAST_COMPILE} (new cache entries). SB3/sbx: rl-zoo "
         "CartPole-v1, run past their usual step budget until the time budget when 475 is not "
         f"reached. Budgets: {budgets}. Eval return: {FINAL_EPISODES} greedy episodes after "
         "training.",
@@ -785,12 +791,14 @@ def ratio_text(same: dict, best: dict) -> str:
         ours, peer = best.get(f"{algo}_cold"), best.get(f"sb3_{algo}")
         if not (ours and peer):
             continue
-        warm = best.get(f"{algo}_warm")
         if ours.seconds_to_475 and peer.seconds_to_475:
             text = (f"{algo} time to 475: SB3 / ours(cold) = "
                     f"{peer.seconds_to_475 / ours.seconds_to_475:.1f}x")
-            if warm and warm.seconds_to_475:
-                text += f", SB3 / ours(warm) = {peer.seconds_to_475 / warm.seconds_to_475:.1f}x"
+            for variant in ("warm", "cold_o1"):
+                other = best.get(f"{algo}_{variant}")
+                if other and other.seconds_to_475:
+                    text += (f", SB3 / ours({variant}) = "
+                             f"{peer.seconds_to_475 / other.seconds_to_475:.1f}x")
             parts.append(text + " (target >= 20x)")
         elif ours.seconds_to_475:
             parts.append(
@@ -866,9 +874,10 @@ def main() -> None:
         dqn_best = dqn.DQNConfig.cartpole()
         algos["dqn"] = (dqn.make_train, dqn_best, dqn_best.updates_per_call)
     for algo, (make_train, config, every) in algos.items():
-        for cache in ("cold", "warm"):
+        for cache in ("cold", "warm", "cold_o1"):
             log(f"(b) ours {algo} {cache}")
-            best[f"{algo}_{cache}"] = ours_to_target(make_train, config, every)
+            options = FAST_COMPILE if cache.endswith("o1") else None
+            best[f"{algo}_{cache}"] = ours_to_target(make_train, config, every, options)
     if not quick:
         for algo, check_every in (("ppo", 4096), ("dqn", 2048)):
             ours_s = best[f"{algo}_cold"].seconds_to_475 or best[f"{algo}_cold"].wall_s
