@@ -177,11 +177,12 @@ class Budget:
 
     `total_steps` world ticks summed over `num_worlds` worlds (the thesis: 25 000 ticks of one
     world), then `eval_episodes` evaluation missions (the thesis: 50). `eval_mode` is how a
-    learned node acts in them: "predict" (the default: Stable-Baselines 2's
-    `predict(deterministic=False)`: DQN samples the softmax of its Q-values in reward units, PPO
-    samples its policy; SB2's own default for DQN is argmax, its early releases acted
-    epsilon-greedily, and the thesis does not say which it used: we sample because the 5 obs
-    observation hides whether attack is held, see BENCHMARKS.md), "as_trained" (DQN
+    learned node acts in them: "predict" (the default, after Stable-Baselines 2's
+    `predict(deterministic=False)`: DQN samples the softmax of its Q-values in reward units, at
+    `EXP1_TEMPERATURE` in Experiment 1 and `PREDICT_TEMPERATURE` elsewhere, PPO samples its
+    policy; SB2's own default for DQN is argmax, its early releases acted epsilon-greedily, and
+    the thesis does not say which it used: we sample because the 5 obs and continuous
+    observations hide whether attack is held, see BENCHMARKS.md), "as_trained" (DQN
     epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a deterministic
     policy can lock into a state it never leaves, and a 5 obs DQN policy does here: see README).
     """
@@ -239,8 +240,11 @@ DQN_REWARD_SCALE = 0.01
 """DQN nodes learn from Table 2's reward times this (kill/death +-1000 -> +-10, a damage point
 10 -> 0.1), so TD errors sit around the Huber loss's knee (1) instead of in its linear tail."""
 
-DQN_REPLAY_RATIO = 2
-"""Sampled transitions per collected one: `gradient_steps * batch_size = ratio * chunk`."""
+DQN_REPLAY_RATIO = 16
+"""Sampled transitions per collected one: `gradient_steps * batch_size = ratio * chunk` (64
+gradient steps of 256 per 1,024-tick chunk at the quick budget, 16,384 in a run; SB2's DQN,
+the thesis's, samples 32 per tick). At 2 (2,048 gradient steps a run) DQN 5 obs and DQN
+continuous lost every mission on some seeds; at 16 the same seeds win all 50 (BENCHMARKS.md)."""
 
 
 def dqn_algorithm(budget: Budget) -> DQNConfig:
@@ -335,7 +339,8 @@ def _curve(history: Mapping[str, np.ndarray]) -> dict[str, list[float]]:
 def train_configuration(config: Configuration, budget: str | Budget, key: jax.Array,
                         worlds: SimWorlds | None = None, out_dir: str | Path | None = None,
                         progress: bool = True) -> ConfigurationResult:
-    """Train one learned configuration and evaluate it greedily (budget's eval_episodes)."""
+    """Train one learned configuration and evaluate it as `budget.eval_mode` says (its
+    eval_episodes missions)."""
     budget = budget_of(budget)
     worlds = worlds or exp1_worlds()
     setup = learning_setup(config, budget, worlds)
@@ -356,32 +361,46 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
                                _curve(result.history), result.params, result.trainer)
 
 
-def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "predict"
-                      ) -> dict[str, Any]:
-    """The tick parameters a trained tree is evaluated with (see `Budget.eval_mode`)."""
+def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "predict",
+                      temperature: float | None = None) -> dict[str, Any]:
+    """The tick parameters a trained tree is evaluated with (see `Budget.eval_mode`); `mode`
+    "predict" softmaxes DQN nodes' Q-values at `temperature` reward units (default
+    `PREDICT_TEMPERATURE`)."""
+    t = PREDICT_TEMPERATURE if temperature is None else float(temperature)
+    if not t > 0:
+        raise ExperimentError(f"evaluation temperature must be > 0, got {temperature!r}")
     if mode == "greedy":
         return trainer.greedy_params(params)
     if mode not in EVAL_MODES:
         raise ExperimentError(f"eval mode must be one of {EVAL_MODES}, got {mode!r}")
-    explore, temperature = {}, {}
+    explore, temperatures = {}, {}
     for name, bound in trainer.learners.items():
         if bound.learner.kind == "ppo":
             explore[name] = 1.0
         elif mode == "predict":
-            temperature[name] = PREDICT_TEMPERATURE
+            temperatures[name] = t
         else:
             explore[name] = bound.config.exploration_final_eps
-    return trainer.act_params(params, explore, temperature)
+    return trainer.act_params(params, explore, temperatures)
 
 
 PREDICT_TEMPERATURE = 1.0
 """Stable-Baselines 2's DQN `predict(deterministic=False)`: softmax of the raw Q-values."""
 
+EXP1_TEMPERATURE = abs(fight_reward.step)
+"""Experiment 1's DQN evaluation temperature, in reward units: one tick's reward (Table 2's
+-0.1), so an action worth one tick less than another is e times less likely. At SB2's 1.0 the
+"8 move stop" node's one-tick moves, whose Q-values lie within a few reward units, are sampled
+nearly alike and it dithers in place; greedy, the 5 obs and continuous nodes lock into a state
+they never leave (their observations hide whether attack is held)."""
+
 
 def evaluate_policy(trainer: TreeTrainer, params: Mapping[str, Any], n_episodes: int,
-                    key: jax.Array, mode: str = "predict") -> EvalResult:
-    """Evaluate a trained tree over `n_episodes` missions with Table 2's reward."""
-    return evaluate_tree(trainer.tree, evaluation_params(trainer, params, mode),
+                    key: jax.Array, mode: str = "predict",
+                    temperature: float = EXP1_TEMPERATURE) -> EvalResult:
+    """Evaluate an Experiment 1 tree over `n_episodes` missions with Table 2's reward (DQN
+    nodes in mode "predict" at `temperature`)."""
+    return evaluate_tree(trainer.tree, evaluation_params(trainer, params, mode, temperature),
                          trainer.setup.env, fight_reward, n_episodes, key)
 
 
@@ -469,7 +488,7 @@ def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
 __all__ = [
     "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "DQN_REPLAY_RATIO",
     "DQN_REWARD_SCALE", "EVAL_MODES", "EXP1",
-    "EXP1_OVERRIDES", "EXPERIMENTS", "ExperimentError", "PREDICT_TEMPERATURE",
+    "EXP1_OVERRIDES", "EXP1_TEMPERATURE", "EXPERIMENTS", "ExperimentError", "PREDICT_TEMPERATURE",
     "THESIS_MEAN_REWARD", "budget_of",
     "configuration", "dqn_algorithm", "evaluate_fixed", "evaluate_policy", "evaluation_params",
     "exp1_worlds", "experiment_configurations", "learning_setup", "load_policy", "ppo_algorithm",

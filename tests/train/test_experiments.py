@@ -59,6 +59,24 @@ def test_learning_setups_build_for_every_learned_row():
                 ex.learning_setup(c, "tiny")
 
 
+def test_evaluation_params_say_how_each_node_acts():
+    from train.tree_train import make_tree_trainer
+
+    trainer = make_tree_trainer(ex.learning_setup(ex.configuration("DQN 5 obs"), "tiny"))
+    params = trainer.init_params(jax.random.key(0))
+    softmax = ex.evaluation_params(trainer, params, "predict", 0.25)["Fight"]
+    assert float(softmax["temperature"]) == pytest.approx(0.25)
+    default = ex.evaluation_params(trainer, params, "predict")["Fight"]
+    assert float(default["temperature"]) == pytest.approx(ex.PREDICT_TEMPERATURE)
+    trained = ex.evaluation_params(trainer, params, "as_trained")["Fight"]
+    assert "temperature" not in trained
+    assert float(trained["explore"]) == pytest.approx(
+        trainer.learners["Fight"].config.exploration_final_eps)
+    assert float(ex.evaluation_params(trainer, params, "greedy")["Fight"]["explore"]) == 0.0
+    with pytest.raises(ex.ExperimentError, match="temperature"):
+        ex.evaluation_params(trainer, params, "predict", 0.0)
+
+
 def _fake_result(config, rng):
     n = 7
     reward = rng.normal(100.0, 50.0, n)
