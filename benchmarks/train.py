@@ -370,6 +370,7 @@ def profile_ours(quick: bool) -> dict[str, Any]:
             "env_steps_per_s_bound": config.batch_size / seconds,
         }
 
+    dqn_runs: dict[str, tuple[Any, Any, Any]] = {}
     for flat in (False, True):
         config = ours_dqn_same(256 * 8).replace(flat_optimizer=flat)
         name = "dqn_zoo_flat_adam" if flat else "dqn_zoo"
@@ -388,15 +389,20 @@ def profile_ours(quick: bool) -> dict[str, Any]:
 
         fn = jax.jit(dqn_steps)
         jax.block_until_ready(fn(net, opt, batches))
-        seconds = _report.median_seconds(
-            lambda fn=fn, net=net, opt=opt, batches=batches: jax.block_until_ready(
-                fn(net, opt, batches)), repeats)
+        dqn_runs[name] = (config, lambda fn=fn, net=net, opt=opt, batches=batches: (
+            jax.block_until_ready(fn(net, opt, batches))), (network, tx, net, opt, batches))
+    dqn_times: dict[str, list[float]] = {name: [] for name in dqn_runs}
+    for _ in range(repeats):
+        for name, (_, call, _) in dqn_runs.items():
+            dqn_times[name].append(_report.median_seconds(call, 1))
+    for name, (config, _, (network, tx, net, opt, batches)) in dqn_runs.items():
+        seconds = float(np.median(dqn_times[name]))
         flops = config.gradient_steps * dqn_flops_per_grad_step(config.batch_size)
         one = jax.tree.map(lambda x: x[0], batches)
         xla = _xla_flops(
             lambda n, o, b, network=network, tx=tx, config=config: dqn.update_from_batch(
                 network, spec, config, tx, n, n, o, b), net, opt, one
-        ) if not flat else None
+        ) if name == "dqn_zoo" else None
         out[name] = {
             "grad_steps": config.gradient_steps,
             "batch": config.batch_size,
