@@ -94,10 +94,12 @@ def parts() -> dict[str, tuple[Callable, bool]]:
         "placement test": (lambda w, c, p: blocks.placement(
             w.grid, w.agent, w.aim, c["place"], box(w.agent), mobs_lib.boxes(w.mobs),
             w.mobs.alive), False),
-        "dropped items": (lambda w, c, p: blocks.update_drops(w.grid, w.drops, w.agent), False),
+        "dropped items": (lambda w, c, p: blocks.update_drops(w.columns, w.grid.shape[1], w.drops,
+                                                   w.agent), False),
         "mobs": (lambda w, c, p: mobs_lib.act(w.grid, w.columns, w.mobs, w.agent.pos, w.tick,
                                               p), False),
-        "arrows": (lambda w, c, p: arrows_lib.fly(w.grid, w.arrows, *box(w.agent), p), False),
+        "arrows": (lambda w, c, p: arrows_lib.fly(w.columns, w.grid.shape[1], w.arrows,
+                                                  *box(w.agent), p), False),
         "per-tick noise (tick_uniform)": (lambda w, c, p: tick_uniform(  # tick moves with pos
             w.key, w.tick + (1e6 * w.agent.pos[0]).astype(jnp.int32), 4), False),
         "one grid gather": (lambda w, c, p: w.grid.reshape(-1)[

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
-from sims.grid import cell_of, solid_at
+from sims.grid import solid_in_columns
 from sims.ray import segment_box
 from sims.state import Arrows, Params
 
@@ -37,14 +37,25 @@ def spawn(
 
 
 def fly(
-    grid: jax.Array, arrows: Arrows, agent_lo: jax.Array, agent_hi: jax.Array, params: Params
+    columns: jax.Array,
+    height: int,
+    arrows: Arrows,
+    agent_lo: jax.Array,
+    agent_hi: jax.Array,
+    params: Params,
 ) -> tuple[Arrows, jax.Array, jax.Array]:
-    """Advance every arrow one tick: (arrows, hit_agent (A,) bool, flight directions (A, 3))."""
+    """Advance every arrow one tick against the world's solid columns (`height`: the grid's Y):
+    (arrows, hit_agent (A,) bool, flight directions (A, 3))."""
     f_agent = jax.vmap(segment_box, in_axes=(0, 0, None, None))(
         arrows.pos, arrows.vel, agent_lo, agent_hi
     )
-    points = arrows.pos[:, None, :] + _SAMPLES[None, :, None] * arrows.vel[:, None, :]
-    blocked = solid_at(grid, cell_of(points))
+    x, y, z = (
+        jnp.floor(arrows.pos[:, a, None] + _SAMPLES[None, :] * arrows.vel[:, a, None]).astype(
+            jnp.int32
+        )
+        for a in range(3)
+    )  # (A, samples) cells of the points along the flight
+    blocked = solid_in_columns(columns, height, x, y, z)
     f_block = jnp.min(jnp.where(blocked, _SAMPLES[None, :], jnp.inf), axis=1)
     hit_agent = arrows.alive & (f_agent <= f_block) & (f_agent <= 1.0)
     stopped = arrows.alive & jnp.isfinite(f_block)

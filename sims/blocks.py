@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
-from sims.grid import block_at, cell_of, flat_index, in_bounds, solid_at, unflat_index
+from sims.grid import block_at, flat_index, in_bounds, solid_in_columns, unflat_index
 from sims.lookup import take
 from sims.state import Agent, Aim, Drops
 
@@ -77,10 +77,14 @@ def spawn_drop(
     return drops, inventory
 
 
-def update_drops(grid: jax.Array, drops: Drops, agent: Agent) -> tuple[Drops, Agent]:
-    """Drops fall onto the block below; picked up once old enough and inside MC's pick-up box."""
-    below = drops.pos - jnp.asarray([0.0, 0.3, 0.0])
-    resting = solid_at(grid, cell_of(below))
+def update_drops(
+    columns: jax.Array, height: int, drops: Drops, agent: Agent
+) -> tuple[Drops, Agent]:
+    """Drops fall onto the block below (the world's solid columns, `height`: the grid's Y);
+    picked up once old enough and inside MC's pick-up box."""
+    x, y, z = (jnp.floor(drops.pos[:, a] - (0.3 if a == 1 else 0.0)).astype(jnp.int32)
+               for a in range(3))
+    resting = solid_in_columns(columns, height, x, y, z)  # on the block below
     pos = drops.pos.at[:, 1].add(jnp.where(resting | ~drops.alive, 0.0, -const.ITEM_FALL_SPEED))
     rel = pos - agent.pos[None, :]
     near = (

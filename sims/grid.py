@@ -77,6 +77,16 @@ def solid_columns(grid: jax.Array) -> jax.Array:
     return masks.astype(dtype)
 
 
+def solid_in_columns(columns: jax.Array, height: int, x, y, z) -> jax.Array:
+    """`solid_at` of integer cells (one array per axis) read from the column masks: a gather
+    from the (X, Z) masks (the whole batch's masks stay in cache, unlike its grids)."""
+    X, Z = columns.shape
+    inside = (x >= 0) & (x < X) & (z >= 0) & (z < Z)
+    col = columns.reshape(-1)[jnp.clip(x, 0, X - 1) * Z + jnp.clip(z, 0, Z - 1)]
+    bit = (col.astype(jnp.uint32) >> jnp.clip(y, 0, 31).astype(jnp.uint32)) & jnp.uint32(1)
+    return (y < height) & (~inside | (y < 0) | (bit == 1))  # above the top: air, as block_at
+
+
 def write_block(
     grid: jax.Array, columns: jax.Array, index: jax.Array, value: jax.Array, do: jax.Array
 ) -> tuple[jax.Array, jax.Array]:

@@ -142,7 +142,7 @@ def _advance(world: World, command: Command, params: Params) -> World:
     )
 
     agent = walk(columns, agent, command, params)
-    drops, agent = blocks.update_drops(grid, drops, agent)
+    drops, agent = blocks.update_drops(columns, grid.shape[1], drops, agent)
 
     mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
     mobs, attacks = mobs_lib.act(grid, columns, mobs, agent.pos, world.tick, params)
@@ -154,7 +154,7 @@ def _advance(world: World, command: Command, params: Params) -> World:
             arrows, attacks.shoot[m], attacks.arrow_start[m], attacks.arrow_aim[m], noise, params
         )
     lo, hi = agent_box(agent)
-    arrows, arrow_hits, arrow_dirs = arrows_lib.fly(grid, arrows, lo, hi, params)
+    arrows, arrow_hits, arrow_dirs = arrows_lib.fly(columns, grid.shape[1], arrows, lo, hi, params)
 
     # Hits landing in one tick: under MC's invulnerability rule only the largest one counts.
     arrow_damage = jnp.floor(

@@ -8,7 +8,7 @@ from _worlds import batched_reset, random_rollout, scenario
 
 import sims
 from sims import constants as const
-from sims.grid import solid_columns, write_block
+from sims.grid import solid_at, solid_columns, solid_in_columns, write_block
 from sims.noise import tick_uniform
 
 
@@ -76,3 +76,11 @@ def test_tick_uniform_is_jax_uniform_of_fold_in_bit_for_bit():
         keys, ticks
     )
     np.testing.assert_array_equal(np.asarray(ours).view(np.uint32), np.asarray(ref).view(np.uint32))
+
+
+def test_solid_in_columns_matches_solid_at_inside_and_outside_the_grid():
+    rng = np.random.default_rng(5)
+    grid = jnp.asarray(rng.integers(0, const.N_BLOCKS, (6, 10, 5)).astype(np.int8))
+    cells = jnp.asarray(rng.integers(-2, 12, (400, 3)).astype(np.int32))
+    got = solid_in_columns(solid_columns(grid), 10, cells[:, 0], cells[:, 1], cells[:, 2])
+    np.testing.assert_array_equal(got, solid_at(grid, cells))
