@@ -42,6 +42,50 @@ TARGETS = {"skeleton_arena_tree": 1_000_000, "obstacle_arena": 1_000_000,
            "mob_rotation": 1_000_000, "skeleton_arena": 1_000_000, "house_building": 500_000}
 
 
+FLOOR_NOTES = """### Where a step's time goes, and the floor (session 3)
+
+CPU time per step at 4096 worlds, 20 scanned steps of random commands, median of 5 (the 'step
+(whole)' and 'step + observe' measurement of `benchmarks/sim_profile.py`), session-start and
+final checkouts timed back to back at load ~6-7; process CPU time, robust to load:
+
+| | step before | step after | step + observe before | after |
+|---|---|---|---|---|
+| skeleton_arena | 12.9 ms | 9.7 ms | 16.3 ms | 13.9 ms |
+| obstacle_arena | 12.9 ms | 9.7 ms | 16.1 ms | 14.3 ms |
+| mob_rotation | 12.6 ms | 9.6 ms | 16.2 ms | 14.1 ms |
+| house_building | 13.1 ms | 10.9 ms | 17.3 ms | 15.7 ms |
+
+What helped: solid-column bit masks kept in `World.columns` and updated only where a block is
+mined or placed (agent and mob collision read 9 numbers instead of a 3 x Y x 3 block window;
+agent motion alone 2.35 -> 1.51 ms); arrows and dropped items test those masks
+(2.4 MB for the batch) instead of the grids (19 MB); the per-tick noise as an unrolled Threefry
+(`sims.noise`, bit-identical to `uniform(fold_in(key, tick))`; JAX's CPU lowering is a rolled
+loop of ~80 kernels). What did not: writing short-axis reductions (norms, any/all over 2-9
+elements, one-hot reads) as elementwise chains made the step 3-5x slower: XLA:CPU then fuses
+long producer chains into each consumer and recomputes them per element (the 20 Threefry rounds
+re-ran inside the 16-cell arrow gather); reduces are the only fusion fences it keeps
+(`optimization_barrier` is dropped on CPU).
+
+The floor. A step is ~265 XLA:CPU kernels (219 fusions, 46 copies) plus the eye ray's 10-cell
+walk (a scan of ~17 kernels per cell) ~ 435 kernels, ~22 us of CPU each at 4096 worlds; an
+empty scan step with the command draw costs 0.23 ms. Gathers per world-step: 51 cells (eye ray
+10 and placement 1 and mob step-up 1 from the grid; collision windows 9 + 9, arrows 4 x 4 and
+drops 4 from the column masks; the mask update 1) and 2 one-cell scatters; observe adds 36
+(surroundings). At the measured 26 / 81 / 339 ns per world for 1 / 10 / 36 cells they cost
+~0.5 us per world-step, ~2 ms of the step's CPU; all but ~10 of the 18 window cells (the
+agent's box spans at most 2 x 2 columns) are irreducible under these mechanics (a DDA reads
+every cell it crosses; each live arrow checks 4 points per tick). Memory traffic is not the
+bound: of the 5.6 KB per world the 4.6 KB grid is touched only at gathered cells; the rest is
+read and written once per step, ~4 MB per step at 4096 worlds (~0.4 ms at 10 GB/s). The bound
+is the number of kernels times XLA:CPU's per-element cost on 4096-wide arrays of 3-vectors:
+1,000,000 world-steps/s at 4096 worlds needs observe + tick + step in 4.1 ms of wall time;
+step + observe alone take 13.9 ms of CPU. XLA's 2-way intra-op split does not pay here (the
+step pinned to one core ran 8.3 ms wall vs 9.8 ms on two, same window), so the second core
+would only help through sharding the batch (two devices via
+`--xla_force_host_platform_device_count=2`), which could not be measured under the session's
+load (pmap over 2 x 2048: 14.4 ms vs 9.7 ms unsharded, load ~6.5)."""
+
+
 def random_commands(key: jax.Array, n: int) -> commands.Command:
     """n random commands touching every field, from one draw of random bits for the batch (a
     key split per world would cost more than a world step), the same for every scenario:
@@ -319,6 +363,7 @@ def main() -> None:
             lines.append(f"- {k}: {got:,.0f} vs {target:,} ({'met' if got >= target else 'MISSED'}"
                          f"{vs})")
     lines += [f"- note: {n}" for n in notes]
+    lines += ["", FLOOR_NOTES]
     print("\n".join(lines))
     if not args.no_write:
         _report.write_section("sim", "\n".join(lines))
