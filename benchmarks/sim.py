@@ -18,6 +18,7 @@ Rates are medians over repeats after one warm-up call (compilation excluded).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -26,6 +27,22 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+
+def _devices_from_argv(argv: list[str]) -> int:
+    """`--devices N` must shape XLA's CPU client before jax is imported, so it is read here."""
+    for i, arg in enumerate(argv):
+        if arg == "--devices" and i + 1 < len(argv):
+            return int(argv[i + 1])
+        if arg.startswith("--devices="):
+            return int(arg.split("=", 1)[1])
+    return 1
+
+
+DEVICES = _devices_from_argv(sys.argv)
+if DEVICES > 1:  # N single-threaded CPU devices, one shard of the batch each
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen="
+                               f"false --xla_force_host_platform_device_count={DEVICES}").strip()
 
 import _report  # noqa: E402
 import jax  # noqa: E402
@@ -268,6 +285,37 @@ def profile(scenario: str, n: int, warm_steps: int = 30) -> list[tuple[str, floa
     return out
 
 
+# ----------------------------------------------------------------------------- devices
+def split_across_devices(run_local: Callable, devices: int) -> tuple[Callable, Any]:
+    """(run, sharding): `run_local(state, key)` on each device's shard of the batch (leading
+    axis), keys folded with the device index; nothing crosses devices (every world is
+    independent), so this is the whole batch split over the cores."""
+    from jax.sharding import NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    mesh = jax.make_mesh((devices,), ("worlds",))
+
+    def body(state, key):
+        return run_local(state, jax.random.fold_in(key, jax.lax.axis_index("worlds")))
+
+    run = jax.jit(jax.shard_map(body, mesh=mesh, in_specs=(P("worlds"), P()),
+                                out_specs=P("worlds"), check_vma=False))
+    return run, NamedSharding(mesh, P("worlds"))
+
+
+def on_devices(make: Callable[[int], tuple[Callable, Any]], n: int) -> tuple[Callable, Any]:
+    """`make(n_local) -> (run, state)` for the whole batch of n: as is on one device, else split
+    over `DEVICES` devices with the state placed shard by shard."""
+    if DEVICES == 1:
+        return make(n)
+    if n % DEVICES:
+        raise ValueError(f"--devices {DEVICES} must divide the batch size {n}")
+    run_local, _ = make(n // DEVICES)
+    _, state = make(n)
+    run, sharding = split_across_devices(run_local, DEVICES)
+    return run, jax.device_put(state, sharding)
+
+
 # ----------------------------------------------------------------------------- timing
 def rate(run: Callable, state: Any, n: int, steps: int, repeats: int) -> float:
     """World-steps per second: median over `repeats` timed calls after a warm-up call."""
@@ -286,6 +334,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--no-craftax", action="store_true", help="skip the peer")
+    ap.add_argument("--devices", type=int, default=1, help="split every batch (ours and the "
+                    "peer's) over N single-threaded CPU devices, one per core")
     ap.add_argument("--no-write", action="store_true", help="do not write BENCHMARKS.md")
     ap.add_argument("--profile", metavar="SCENARIO", help="time the subsystems of one step of "
                     "SCENARIO at the first batch size and exit")
@@ -312,23 +362,29 @@ def main() -> None:
         worlds, params = sims_worlds(scenario, max(batches))
         bytes_per_world[scenario] = state_bytes(worlds)
         for n in batches:
-            batch = tile(worlds, n)
-            record(scenario, n, rate(sims_random_run(params, n, steps), batch, n, steps, repeats))
+            run, batch = on_devices(
+                lambda m, worlds=worlds, params=params: (sims_random_run(params, m, steps),
+                                                          tile(worlds, m)), n)
+            record(scenario, n, rate(run, batch, n, steps, repeats))
             if scenario == "skeleton_arena":
+                def tree_run(m, worlds=worlds, params=params):
+                    batch = tile(worlds, m)
+                    run, tstate = sims_tree_run(params, m, steps, batch)
+                    return run, (batch, tstate)
+
                 try:
-                    run, tstate = sims_tree_run(params, n, steps, batch)
+                    run, carry = on_devices(tree_run, n)
                 except ImportError as err:  # jaxbt's examples or compiler not there yet
                     notes.append(f"skeleton_arena_tree skipped: {err}")
                     continue
-                record("skeleton_arena_tree", n, rate(run, (batch, tstate), n, steps, repeats))
-                bytes_per_world["skeleton_arena_tree"] = bytes_per_world[scenario] + \
-                    state_bytes(tstate)
+                record("skeleton_arena_tree", n, rate(run, carry, n, steps, repeats))
+                bytes_per_world["skeleton_arena_tree"] = state_bytes(carry)
         del worlds
 
     if not args.no_craftax:
         try:
             for n in batches:
-                run, states = craftax_setup(n, steps)
+                run, states = on_devices(lambda m: craftax_setup(m, steps), n)
                 bytes_per_world["craftax_classic"] = state_bytes(states)
                 record("craftax_classic", n, rate(run, states, n, steps, repeats))
         except ImportError as err:
@@ -337,7 +393,9 @@ def main() -> None:
     names = [*SCENARIOS[:1], "skeleton_arena_tree", *SCENARIOS[1:], "craftax_classic"]
     names = [k for k in names if k in rates]
     peer = rates.get("craftax_classic", {})
-    lines = ["## sims: world-steps per second", "",
+    title = "## sims: world-steps per second" + (
+        "" if DEVICES == 1 else f", the batch split over {DEVICES} single-threaded CPU devices")
+    lines = [title, "",
              f"{steps} steps per timed call, median of {repeats}; random commands (sims) and "
              "random actions (Craftax-Classic, symbolic, inner step without auto-reset). "
              "`skeleton_arena_tree` = observe + Figure 13 tick + step.", "",
@@ -363,12 +421,19 @@ def main() -> None:
             lines.append(f"- {k}: {got:,.0f} vs {target:,} ({'met' if got >= target else 'MISSED'}"
                          f"{vs})")
     lines += [f"- note: {n}" for n in notes]
-    lines += ["", FLOOR_NOTES]
+    if DEVICES > 1:
+        lines += ["", f"Both simulators ran with `--devices {DEVICES}`: XLA's CPU client split "
+                  f"into {DEVICES} devices of one thread each "
+                  f"(`--xla_force_host_platform_device_count={DEVICES} "
+                  "--xla_cpu_multi_thread_eigen=false`), each stepping its 1/"
+                  f"{DEVICES} of the batch under `jax.shard_map` (no communication)."]
+    else:
+        lines += ["", FLOOR_NOTES]
     print("\n".join(lines))
     if not args.no_write:
-        _report.write_section("sim", "\n".join(lines))
+        _report.write_section("sim" if DEVICES == 1 else f"sim_{DEVICES}dev", "\n".join(lines))
     print(f"total {time.perf_counter() - t_start:.0f} s", flush=True)
-    result = {"bench": "sim", "batch": report_n,
+    result = {"bench": "sim", "batch": report_n, "devices": DEVICES,
               "world_steps_per_s": {k: round(rates[k][report_n]) for k in names},
               "bytes_per_world": bytes_per_world}
     if report_n in peer:
