@@ -257,7 +257,9 @@ def ours_throughput(make_train, config, repeats: int) -> Result:
 
 
 FAST_COMPILE = {"xla_backend_optimization_level": 1}
-"""XLA options for the `_o1` runs: LLVM at O1, a third less compiling, the same run time."""
+"""XLA options for the `_o1` runs: LLVM at O1, about a fifth less compiling and the same run
+time, but other float rounding (a chaotic run can end elsewhere: DQN's CartPole key 1 solves at
+the default level, not at O1), so it is reported beside the default, never instead of it."""
 
 
 def ours_to_target(make_train, config, eval_every_updates: int,
