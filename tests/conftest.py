@@ -1,5 +1,5 @@
-"""Shared test setup: a persistent JAX compilation cache, a faster-compiling XLA setting, the
---slow option, and the xdist scheduler that balances `--dist loadfile` (tests/_schedule.py)."""
+"""Shared test setup: a persistent JAX compilation cache, the --slow option, and the xdist
+scheduler that balances `--dist loadfile` (tests/_schedule.py)."""
 
 import os
 from pathlib import Path
@@ -8,12 +8,6 @@ import pytest
 
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "jax"))
-# On a cold cache (CI) compiling is most of the suite's time. LLVM at O1 instead of its default
-# compiles the trainers' programs about a third faster and runs them as fast (PPO's CartPole
-# update, sims.step at 4096 worlds); set before any computation, inherited by notebook kernels.
-if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=1").strip()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
