@@ -219,13 +219,14 @@ class Budget:
 BUDGETS: dict[str, Budget] = {
     "full": Budget(),
     "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
-    "demo": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
+    "demo": Budget(total_steps=524_288, num_worlds=128, updates_per_call=8, pool_size=128),
     "tiny": Budget(total_steps=4096, num_worlds=16, dqn_rollout_steps=4, ppo_rollout_steps=8,
                    updates_per_call=4, eval_episodes=4, pool_size=16),
 }
-"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'quick' and 'demo' (`jaxbt
-demo`): 262k over 128 worlds (10x the thesis; one DQN row is a few minutes on 2 cores,
-compilation included); 'tiny': for tests."""
+"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'quick': 262k over 128 worlds
+(10x the thesis; one DQN row is a few minutes on 2 cores, compilation included); 'demo' (`jaxbt
+demo`, one DQN row): 524k over 128 worlds, about 80 s on 2 cores (seed 0: DQN 5 obs 1076 against
+Manual 1037; at 262k it scored 1019); 'tiny': for tests."""
 
 
 def budget_of(budget: str | Budget) -> Budget:
