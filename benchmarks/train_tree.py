@@ -7,10 +7,11 @@ node's choice as the action (the thesis's setup: Stable-Baselines driving the tr
 minus Minecraft). Both train in Experiment 1's arena (`train.experiments.exp1_worlds`).
 
 Reported: environment steps (world ticks) per second of training, compilation excluded; and the
-training wall time until the node's evaluation over 50 missions (softmax of its Q-values,
-SB2's `predict(deterministic=False)`, as Experiment 1's rows) first beats Manual's (Figure 13's)
-mean reward, evaluation time excluded, null when it never does within the budget. Each run stops at
-its first beat; SB3 gets at least 20x jaxbt's time to beat Manual, so a miss is a bound.
+training wall time until the node's evaluation over 50 missions (softmax of its Q-values at
+`train.experiments.EXP1_TEMPERATURE`, as Experiment 1's rows are evaluated) first beats
+Manual's (Figure 13's) mean reward, evaluation time excluded, null when it never does within
+the budget. Each run stops at its first beat; SB3 gets at least 20x jaxbt's time to beat
+Manual, so a miss is a bound.
 
     python benchmarks/train_tree.py [--quick]
 """
@@ -55,7 +56,8 @@ def manual_mean(worlds: Any, key: Any) -> float:
 def mlp_policy():
     """Softmax sampling over a plain ReLU MLP's Q-values: `params` = ([(W, b), ...],
     temperature) (SB3's q_net, in reward units; the rule jaxbt's DQN rows are evaluated by,
-    `train.experiments.evaluation_params(mode="predict")`, so both sides are judged alike)."""
+    `train.experiments.evaluation_params` at `EXP1_TEMPERATURE`, so both sides are judged
+    alike)."""
     import jax
     import jax.numpy as jnp
 
@@ -155,7 +157,7 @@ def run_sb3(worlds: Any, budget_s: float, max_steps: int, check_every: int, manu
         layers = [m for m in model.q_net.q_net if isinstance(m, torch.nn.Linear)]
         weights = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
                    for m in layers]
-        temperature = jnp.float32(ex.PREDICT_TEMPERATURE)
+        temperature = jnp.float32(ex.EXP1_TEMPERATURE)
         reward, *_ = evaluate({tt.FIGHT_NODE: (weights, temperature)}, jax.random.key(seed + 7))
         return float(np.mean(np.asarray(reward)))
 
@@ -202,7 +204,11 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
     state = jax.jit(trainer.init)(jax.random.key(seed))
     update = jax.jit(trainer.update).lower(state).compile()
     evaluate = make_evaluator(trainer.tree, worlds, fight_reward, EVAL_EPISODES)
-    jax.block_until_ready(evaluate(ex.evaluation_params(trainer, state.params),
+
+    def eval_params(params):
+        return ex.evaluation_params(trainer, params, temperature=ex.EXP1_TEMPERATURE)
+
+    jax.block_until_ready(evaluate(eval_params(state.params),
                                    jax.random.key(1)))
     compile_s = time.perf_counter() - start
     calls = trainer.num_updates // trainer.config.updates_per_call
@@ -217,7 +223,7 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
         train_s += time.perf_counter() - start
         done = i + 1
         if beat is None:
-            reward, *_ = evaluate(ex.evaluation_params(trainer, state.params),
+            reward, *_ = evaluate(eval_params(state.params),
                                   jax.random.key(seed + 7))
             score = float(np.mean(np.asarray(reward)))
             best = max(best, score)
@@ -313,8 +319,8 @@ def main() -> None:
                     f"{sb3['steps_per_s']:,.0f} | {_round(t_sb3)} | {sb3['best_eval']:.1f} |")
         md = ("## Training the DQN 5 obs node through the tree (`benchmarks/train_tree.py`)\n\n"
               f"Manual (Figure 13) mean reward over {EVAL_EPISODES} missions: {manual:.1f}. "
-              "Each run is evaluated (50 missions, softmax of Q, SB2's "
-              "predict(deterministic=False)) after every "
+              "Each run is evaluated (50 missions, softmax of Q at "
+              "`train.experiments.EXP1_TEMPERATURE`, Experiment 1's rule) after every "
               "jitted call and stops at its first evaluation above Manual's mean; SB3 trains for "
               "up to 20x jaxbt's "
               f"time to beat Manual (here {sb3_budget_s:.0f} s). Training time excludes "
