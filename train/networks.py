@@ -30,8 +30,34 @@ def _activation(name: str) -> Callable[[jax.Array], jax.Array]:
     return ACTIVATIONS[name]
 
 
+@jax.custom_batching.custom_vmap
+def _qr(a: jax.Array) -> tuple[jax.Array, jax.Array]:
+    q, r = jnp.linalg.qr(a)
+    return q, r
+
+
+@_qr.def_vmap
+def _qr_one_at_a_time(axis_size: int, in_batched: list, a: jax.Array) -> tuple:
+    # jaxlib's batched CPU QR splits the batch over XLA's intra-op pool from a thread of that
+    # pool and can deadlock there (seen with seeds vmapped on 2 cores); per matrix it does not.
+    if not in_batched[0]:
+        return _qr(a), (False, False)
+    return jax.lax.map(_qr, a), (True, True)
+
+
 def _orthogonal(scale: float) -> nn.initializers.Initializer:
-    return nn.initializers.orthogonal(scale)
+    """`nn.initializers.orthogonal(scale)` for (in, out) kernels, value for value, with the QR
+    of a vmapped init (seeds trained at once) taken one matrix at a time (`_qr`)."""
+
+    def init(key: jax.Array, shape: Sequence[int], dtype: jnp.dtype = jnp.float32) -> jax.Array:
+        n_rows, n_cols = int(np.prod(shape[:-1])), int(shape[-1])
+        z = jax.random.normal(key, (max(n_rows, n_cols), min(n_rows, n_cols)), dtype)
+        q, r = _qr(z)
+        q = q * jnp.expand_dims(jnp.sign(jnp.diagonal(r)), -2)
+        q = q.T if n_rows < n_cols else q
+        return jnp.array(scale, dtype) * q.reshape(tuple(shape))
+
+    return init
 
 
 class MLP(nn.Module):

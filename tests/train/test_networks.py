@@ -107,3 +107,20 @@ def test_jit_and_vmap_match_single_calls():
     single = [net.apply(params, o) for o in obs]
     np.testing.assert_allclose(batched[0], np.stack([s[0] for s in single]), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(batched[1], np.stack([s[1] for s in single]), rtol=1e-5, atol=1e-6)
+
+
+def test_orthogonal_init_equals_flax_plain_and_vmapped_with_one_qr_per_matrix():
+    # The vmapped QR runs matrix by matrix (jaxlib's batched CPU QR can deadlock in its pool).
+    import flax.linen as nn
+
+    from train.networks import _orthogonal
+
+    keys = jax.random.split(jax.random.key(3), 3)
+    for scale, shape in ((np.sqrt(2.0), (4, 64)), (0.01, (64, 2)), (1.0, (9, 5))):
+        ours, flax_init = _orthogonal(scale), nn.initializers.orthogonal(scale)
+        np.testing.assert_array_equal(ours(keys[0], shape), flax_init(keys[0], shape))
+        batched = jax.jit(jax.vmap(lambda k, f=ours, s=shape: f(k, s)))
+        reference = jax.vmap(lambda k, f=flax_init, s=shape: f(k, s))(keys)
+        np.testing.assert_array_equal(batched(keys), reference)
+        hlo = batched.lower(keys).as_text()
+        assert "while" in hlo and "lapack_sgeqrf" in hlo
