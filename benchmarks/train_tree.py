@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import _report  # noqa: E402
 
 EVAL_EPISODES = 50
+FIGHT = "Fight"  # train.thesis_trees.FIGHT_NODE
 QUICK_TICKS = 1024 * 8 * 8 * 32
 """--quick: the 1024-world run's ticks (its exploration schedule; it stops at its first beat)."""
 FULL_TICKS = 4 * 2**20
@@ -185,7 +187,7 @@ def run_sb3(worlds: Any, budget_s: float, max_steps: int, check_every: int, manu
 
 
 def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, manual: float,
-              seed: int) -> dict[str, Any]:
+              seed: int, replay_ratio: int | None = None) -> dict[str, Any]:
     """The tree-trained node (Experiment 1's DQN 5 obs settings, `total_steps` setting its
     exploration schedule), evaluated after every jitted call of `updates_per_call` updates;
     stops at the first evaluation that beats Manual once `min_calls` calls have run (enough
@@ -198,8 +200,14 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
 
     budget = ex.replace_budget("full", total_steps=total_steps, num_worlds=num_worlds,
                                pool_size=min(num_worlds, 1024))
-    trainer = ex.make_tree_trainer(ex.learning_setup(ex.configuration("DQN 5 obs"), budget,
-                                                     worlds))
+    setup = ex.learning_setup(ex.configuration("DQN 5 obs"), budget, worlds)
+    if replay_ratio is not None:  # gradient steps per chunk as `dqn_algorithm` sizes them
+        learner = setup.learners[FIGHT]
+        chunk = num_worlds * budget.dqn_rollout_steps
+        algorithm = learner.algorithm.replace(
+            gradient_steps=max(4, replay_ratio * chunk // learner.algorithm.batch_size))
+        setup = replace(setup, learners={FIGHT: replace(learner, algorithm=algorithm)})
+    trainer = ex.make_tree_trainer(setup)
     start = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.key(seed))
     update = jax.jit(trainer.update).lower(state).compile()
@@ -262,6 +270,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small budgets")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--replay-ratio", type=int, default=None,
+                        help="the node's sampled transitions per collected one (default: "
+                             "Experiment 1's train.experiments.DQN_REPLAY_RATIO)")
     parser.add_argument("--no-write", action="store_true", help="do not touch BENCHMARKS.md")
     args = parser.parse_args()
 
@@ -280,7 +291,7 @@ def main() -> None:
         sb3_floor_s, sb3_check = 120.0, 5000
     manual = manual_mean(worlds, jax.random.key(args.seed + 3))
     log(f"manual mean reward over {EVAL_EPISODES} missions: {manual:.1f}")
-    ours = {n: run_jaxbt(worlds, n, steps, min_calls, manual, args.seed)
+    ours = {n: run_jaxbt(worlds, n, steps, min_calls, manual, args.seed, args.replay_ratio)
             for n, (steps, min_calls) in sizes.items()}
     jaxbt_beat = [r["seconds_to_beat_manual"] for r in ours.values()
                   if r["seconds_to_beat_manual"] is not None]
@@ -317,8 +328,12 @@ def main() -> None:
                         f"{r['best_eval']:.1f} |")
         rows.append(f"| SB3 DQN defaults | 1 | {sb3['steps']:,} | {sb3['train_s']:.1f} | "
                     f"{sb3['steps_per_s']:,.0f} | {_round(t_sb3)} | {sb3['best_eval']:.1f} |")
+        ratio = args.replay_ratio or ex.DQN_REPLAY_RATIO
+        ratio_source = ("`--replay-ratio`" if args.replay_ratio else
+                        "Experiment 1's, `train.experiments.DQN_REPLAY_RATIO`")
         md = ("## Training the DQN 5 obs node through the tree (`benchmarks/train_tree.py`)\n\n"
               f"Manual (Figure 13) mean reward over {EVAL_EPISODES} missions: {manual:.1f}. "
+              f"The node trains at replay ratio {ratio} ({ratio_source}). "
               "Each run is evaluated (50 missions, softmax of Q at "
               "`train.experiments.EXP1_TEMPERATURE`, Experiment 1's rule) after every "
               "jitted call and stops at its first evaluation above Manual's mean; SB3 trains for "
