@@ -33,7 +33,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import _report  # noqa: E402
 
 EVAL_EPISODES = 50
-FIGHT = "Fight"  # train.thesis_trees.FIGHT_NODE
 QUICK_TICKS = 1024 * 8 * 8 * 32
 """--quick: the 1024-world run's ticks (its exploration schedule; it stops at its first beat)."""
 FULL_TICKS = 4 * 2**20
@@ -202,11 +201,13 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
                                pool_size=min(num_worlds, 1024))
     setup = ex.learning_setup(ex.configuration("DQN 5 obs"), budget, worlds)
     if replay_ratio is not None:  # gradient steps per chunk as `dqn_algorithm` sizes them
-        learner = setup.learners[FIGHT]
+        from train.thesis_trees import FIGHT_NODE
+
+        learner = setup.learners[FIGHT_NODE]
         chunk = num_worlds * budget.dqn_rollout_steps
         algorithm = learner.algorithm.replace(
             gradient_steps=max(4, replay_ratio * chunk // learner.algorithm.batch_size))
-        setup = replace(setup, learners={FIGHT: replace(learner, algorithm=algorithm)})
+        setup = replace(setup, learners={FIGHT_NODE: replace(learner, algorithm=algorithm)})
     trainer = ex.make_tree_trainer(setup)
     start = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.key(seed))
