@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from train.tree_env import SimWorlds, _select
+from train.tree_env import SimWorlds, replace_finished
 
 
 def inverse_length_weights(mean_lengths: Sequence[float]) -> tuple[float, ...]:
@@ -66,8 +66,7 @@ class TypedWorlds(SimWorlds):
         groups = max(size // n_types, 1)
         pick = jnp.minimum(jax.random.randint(k_pick, done.shape, 0, groups) * n_types + kind,
                            size - 1)
-        fresh = jax.tree.map(lambda p: p[pick], pool)
-        return _select(done, fresh.obs, obs), _select(done, fresh.state, state)
+        return replace_finished(done, pick, (pool.obs, pool.state), (obs, state))
 
 
 def rotation_reset(worlds: SimWorlds):

@@ -37,6 +37,33 @@ def _select(done: jax.Array, new: Any, old: Any) -> Any:
     return jax.tree.map(pick, new, old)
 
 
+def sparse_reset_limit(batch: int) -> int:
+    """How many finished worlds a tick replaces by scattering (`replace_finished`): 1/16 of the
+    batch, at least 8; more in one tick falls back to the dense select."""
+    return min(batch, max(8, batch // 16))
+
+
+def replace_finished(done: jax.Array, pick: jax.Array, pool: Any, current: Any) -> Any:
+    """`current` (batched) with each finished world `i` (`done[i]`) replaced by `pool[pick[i]]`.
+
+    Few worlds finish in a tick, so the usual path scatters just those (up to
+    `sparse_reset_limit`) into `current` in place; a gather and select over the whole batch
+    (whole voxel grids) cost ~9 ms a tick at 4096 worlds. More finished worlds than the limit
+    take that dense path. Both paths give the same result."""
+    batch = done.shape[0]
+    limit = sparse_reset_limit(batch)
+
+    def sparse(cur: Any) -> Any:
+        rows = jnp.nonzero(done, size=limit, fill_value=batch)[0]  # `batch`: no world, dropped
+        src = pick[jnp.minimum(rows, batch - 1)]
+        return jax.tree.map(lambda c, p: c.at[rows].set(p[src], mode="drop"), cur, pool)
+
+    def dense(cur: Any) -> Any:
+        return _select(done, jax.tree.map(lambda p: p[pick], pool), cur)
+
+    return jax.lax.cond(done.sum() <= limit, sparse, dense, current)
+
+
 class WorldEnv:
     """Shared pool logic; subclasses provide `reset`, `step`, `command` and `time_limit`."""
 
@@ -63,8 +90,7 @@ class WorldEnv:
         """Replace each finished world (batched `done`) by a pool world picked at random."""
         size = jax.tree.leaves(pool.state)[0].shape[0]
         pick = jax.random.randint(key, done.shape, 0, size)
-        fresh = jax.tree.map(lambda p: p[pick], pool)
-        return _select(done, fresh.obs, obs), _select(done, fresh.state, state)
+        return replace_finished(done, pick, (pool.obs, pool.state), (obs, state))
 
     def example_obs(self) -> Obs:
         """Zeros shaped like one world's observation (for compiling a tree against it)."""
@@ -162,9 +188,9 @@ class SimWorlds(WorldEnv):
         next_mission = state.mission + 1
         pick = jax.random.randint(key, done.shape, 0, groups) * n_types + next_mission % n_types
         pick = jnp.minimum(pick, size - 1)
-        fresh = jax.tree.map(lambda p: p[pick], pool)
-        fresh_state = fresh.state.replace(mission=next_mission)
-        return _select(done, fresh.obs, obs), _select(done, fresh_state, state)
+        obs, new_state = replace_finished(done, pick, (pool.obs, pool.state), (obs, state))
+        return obs, new_state.replace(mission=jnp.where(done, next_mission, state.mission))
 
 
-__all__ = ["FunctionalWorlds", "Pool", "SimWorlds", "WorldEnv"]
+__all__ = ["FunctionalWorlds", "Pool", "SimWorlds", "WorldEnv", "replace_finished",
+           "sparse_reset_limit"]
