@@ -7,7 +7,14 @@ import jax.numpy as jnp
 
 from sims import constants as const
 from sims.commands import KEEP, Command
-from sims.physics import heading, move_box, vertical_motion, wrap_degrees, yaw_pitch_towards
+from sims.physics import (
+    heading,
+    length,
+    move_box,
+    vertical_motion,
+    wrap_degrees,
+    yaw_pitch_towards,
+)
 from sims.state import Agent, Params
 
 
@@ -64,7 +71,7 @@ def walk(columns: jax.Array, agent: Agent, command: Command, params: Params) -> 
     colliding with the solid cells of the world's column masks (`World.columns`)."""
     fwd, right = heading(agent.yaw)
     wish = agent.forward.astype(jnp.float32) * fwd + agent.strafe.astype(jnp.float32) * right
-    wish = wish / jnp.maximum(jnp.linalg.norm(wish), 1.0)
+    wish = wish / jnp.maximum(length(wish), 1.0)
     speed = jnp.where(command["slow"], params.sneak_speed, params.walk_speed)
     vy = jnp.where(command["jump"] & agent.on_ground, params.jump_velocity, agent.vel[1])
     vy = jnp.where(vy == 0, -1e-3, vy)  # a resting body probes the ground below it

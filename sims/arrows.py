@@ -6,7 +6,9 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
+from sims.fusion import fence
 from sims.grid import solid_in_columns
+from sims.physics import length
 from sims.ray import segment_box
 from sims.state import Arrows, Params
 
@@ -22,7 +24,7 @@ def spawn(
     params: Params,
 ) -> Arrows:
     """Put one arrow in the first free slot where `do`; aim is perturbed by MC's gaussian spread."""
-    direction = aim / jnp.maximum(jnp.linalg.norm(aim), 1e-6)
+    direction = aim / jnp.maximum(length(aim), 1e-6)
     direction = direction + noise * const.ARROW_SPREAD * params.arrow_inaccuracy
     vel = direction * params.arrow_speed
     free = ~arrows.alive
@@ -46,6 +48,7 @@ def fly(
 ) -> tuple[Arrows, jax.Array, jax.Array]:
     """Advance every arrow one tick against the world's solid columns (`height`: the grid's Y):
     (arrows, hit_agent (A,) bool, flight directions (A, 3))."""
+    arrows = arrows.replace(pos=fence(arrows.pos), vel=fence(arrows.vel))  # spawned this tick
     f_agent = jax.vmap(segment_box, in_axes=(0, 0, None, None))(
         arrows.pos, arrows.vel, agent_lo, agent_hi
     )

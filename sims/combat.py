@@ -5,6 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from sims.physics import length
+
 
 def cooldown_scale(since_swing: jax.Array, cooldown: jax.Array) -> jax.Array:
     """MC 1.9+ attack strength 0.2 + 0.8 p^2, p = clip((ticks since swing + 0.5) / cool-down)."""
@@ -39,7 +41,7 @@ def knockback_velocity(
     vel: jax.Array, direction_xz: jax.Array, strength: jax.Array, on_ground: jax.Array
 ) -> jax.Array:
     """MC knock-back: halve the velocity, push away horizontally, and lift when on the ground."""
-    n = direction_xz / jnp.maximum(jnp.linalg.norm(direction_xz), 1e-6)
+    n = direction_xz / jnp.maximum(length(direction_xz), 1e-6)
     vx = vel[0] / 2 + n[0] * strength
     vz = vel[2] / 2 + n[1] * strength
     vy = jnp.where(on_ground & (strength > 0), jnp.minimum(0.4, vel[1] / 2 + strength), vel[1])

@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
+from sims.fusion import fence
 
 
 def flat_index(grid: jax.Array, cell: jax.Array) -> jax.Array:
@@ -34,7 +35,7 @@ def block_at(grid: jax.Array, cell: jax.Array) -> jax.Array:
     inside = (x >= 0) & (x < X) & (y >= 0) & (y < Y) & (z >= 0) & (z < Z)
     flat = grid.reshape(-1)
     idx = (jnp.clip(x, 0, X - 1) * Y + jnp.clip(y, 0, Y - 1)) * Z + jnp.clip(z, 0, Z - 1)
-    value = flat[idx].astype(jnp.int32)
+    value = fence(flat[fence(idx)].astype(jnp.int32))
     outside = jnp.where(y >= Y, const.Block.AIR, const.Block.WALL)
     return jnp.where(inside, value, outside)
 
@@ -82,8 +83,8 @@ def solid_in_columns(columns: jax.Array, height: int, x, y, z) -> jax.Array:
     from the (X, Z) masks (the whole batch's masks stay in cache, unlike its grids)."""
     X, Z = columns.shape
     inside = (x >= 0) & (x < X) & (z >= 0) & (z < Z)
-    col = columns.reshape(-1)[jnp.clip(x, 0, X - 1) * Z + jnp.clip(z, 0, Z - 1)]
-    bit = (col.astype(jnp.uint32) >> jnp.clip(y, 0, 31).astype(jnp.uint32)) & jnp.uint32(1)
+    col = columns.reshape(-1)[fence(jnp.clip(x, 0, X - 1) * Z + jnp.clip(z, 0, Z - 1))]
+    bit = (fence(col.astype(jnp.uint32)) >> jnp.clip(y, 0, 31).astype(jnp.uint32)) & jnp.uint32(1)
     return (y < height) & (~inside | (y < 0) | (bit == 1))  # above the top: air, as block_at
 
 

@@ -11,7 +11,7 @@ from sims import constants as const
 from sims.combat import explosion_damage
 from sims.grid import cell_of, solid_at
 from sims.lookup import take
-from sims.physics import move_box, vertical_motion
+from sims.physics import length, move_box, vertical_motion
 from sims.state import Mobs, Params
 
 MOB_HEIGHT = jnp.asarray(const.MOB_HEIGHT, jnp.float32)
@@ -57,7 +57,7 @@ def act(
     kind = mobs.kind
     to_agent = agent_pos[None, :] - mobs.pos
     dist_h = jnp.sqrt(to_agent[:, 0] ** 2 + to_agent[:, 2] ** 2)
-    dist = jnp.linalg.norm(to_agent, axis=-1)
+    dist = length(to_agent, axis=-1)
     d = jnp.stack([to_agent[:, 0], to_agent[:, 2]], axis=-1) / jnp.maximum(dist_h, 1e-6)[:, None]
     perp = jnp.stack([-d[:, 1], d[:, 0]], axis=-1)
 
@@ -76,7 +76,7 @@ def act(
     chase = (dist_h > 0.9) & ~swelling
     chase_move = jnp.where(chase[:, None], d, 0.0)
     wish = jnp.where(is_skel[:, None], skel_move, chase_move)
-    wish = wish / jnp.maximum(jnp.linalg.norm(wish, axis=-1, keepdims=True), 1.0)
+    wish = wish / jnp.maximum(length(wish, axis=-1, keepdims=True), 1.0)
     wish = jnp.where(mobs.alive[:, None], wish, 0.0)
     speed = take(params.mob_speed, kind)
 

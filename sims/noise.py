@@ -11,6 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sims.fusion import fence
+
 _ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 _PARITY = np.uint32(0x1BD11BDA)
 
@@ -38,9 +40,10 @@ def tick_uniform(key: jax.Array, tick: jax.Array, n: int) -> jax.Array:
     k0, k1 = jax.random.key_data(key)[0], jax.random.key_data(key)[1]
     zero = jnp.uint32(0)
     f0, f1 = threefry2x32(k0, k1, zero, tick.astype(jnp.uint32))  # fold_in: the new key
+    f0, f1 = fence(f0), fence(f1)  # hashed once per world, not once per lane
     lo = jnp.arange(n, dtype=jnp.uint32)
     b0, b1 = threefry2x32(f0, f1, jnp.zeros((n,), jnp.uint32), lo)
     bits = b0 ^ b1
     floats = jax.lax.bitcast_convert_type((bits >> np.uint32(9)) | np.uint32(0x3F800000),
                                           jnp.float32)
-    return jnp.maximum(0.0, floats - 1.0)
+    return fence(jnp.maximum(0.0, floats - 1.0))

@@ -10,7 +10,7 @@ from sims import constants as const
 from sims import mobs as mobs_lib
 from sims.agent import eye
 from sims.grid import block_at, cell_of
-from sims.physics import heading, wrap_degrees, yaw_pitch_towards
+from sims.physics import heading, length, wrap_degrees, yaw_pitch_towards
 from sims.state import Params, World
 from sims.step import target_point
 
@@ -56,7 +56,7 @@ def _towards(world: World, point: jax.Array) -> tuple[jax.Array, jax.Array, jax.
     origin = eye(world.agent)
     yaw, pitch = yaw_pitch_towards(origin, point)
     return (
-        jnp.linalg.norm(point - origin),
+        length(point - origin),
         wrap_degrees(yaw - world.agent.yaw),
         pitch - world.agent.pitch,
     )

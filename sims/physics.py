@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
+from sims.fusion import fence
 
 _EPS = 1e-4  # cells a box edge merely touches are not overlapped
 _GAP = 1e-3  # a blocked box stops this far short of the block face
@@ -99,6 +100,16 @@ def move_box(
     pos, hx = _sweep_axis(cols, origin, pos, delta[0], 0, half_width, height)
     pos, hz = _sweep_axis(cols, origin, pos, delta[2], 2, half_width, height)
     return pos, jnp.stack([hx, hy, hz])
+
+
+def length(v: jax.Array, axis: int = -1, keepdims: bool = False) -> jax.Array:
+    """Euclidean length over a short axis as a sum of squares, materialised (`fence`)."""
+    parts = jnp.moveaxis(v, axis, 0)
+    total = parts[0] * parts[0]
+    for i in range(1, v.shape[axis]):
+        total = total + parts[i] * parts[i]
+    out = fence(jnp.sqrt(total))
+    return jnp.expand_dims(out, axis) if keepdims else out
 
 
 def heading(yaw_degrees: jax.Array) -> tuple[jax.Array, jax.Array]:

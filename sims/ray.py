@@ -7,7 +7,9 @@ import jax.numpy as jnp
 from flax import struct
 
 from sims import constants as const
+from sims.fusion import fence
 from sims.grid import flat_index, in_bounds
+from sims.physics import length
 
 _BIG = 1e9
 
@@ -62,7 +64,7 @@ def cast(
     carry = (tuple(cell[a] for a in range(3)), tuple(t_max[a] for a in range(3)))
     (_, t_max), visited = jax.lax.scan(walk, carry, None, length=steps)
     cells, ts, faces, index, inside, outside = visited
-    values = grid.reshape(-1)[index].astype(jnp.int32)
+    values = fence(grid.reshape(-1)[fence(index)].astype(jnp.int32))
     blocks = jnp.where(inside, values, outside)
     candidate = (blocks != const.Block.AIR) & (ts <= max_distance)
     hit = jnp.any(candidate)
@@ -95,9 +97,9 @@ def ray_box(origin: jax.Array, direction: jax.Array, lo: jax.Array, hi: jax.Arra
 
 def segment_box(start: jax.Array, delta: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
     """Fraction in [0, 1] of segment start -> start + delta where it enters the box; inf if not."""
-    length = jnp.linalg.norm(delta)
-    t = ray_box(start, delta / jnp.maximum(length, 1e-9), lo, hi)
-    return jnp.where(t <= length, t / jnp.maximum(length, 1e-9), jnp.inf)
+    span = length(delta)
+    t = ray_box(start, delta / jnp.maximum(span, 1e-9), lo, hi)
+    return jnp.where(t <= span, t / jnp.maximum(span, 1e-9), jnp.inf)
 
 
 def flat_cell(grid: jax.Array, hit: RayHit) -> jax.Array:
