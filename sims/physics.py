@@ -3,6 +3,8 @@ leading face, so a body never enters a solid block (moves per tick stay below on
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -38,14 +40,25 @@ def _y_bits(lo: jax.Array, hi: jax.Array) -> jax.Array:
 
 def _any_solid(cols, origin, xs, xmask, zs, zmask, ylo, yhi):
     """Whether any cell (x in xs where xmask) x (z in zs where zmask) x (y in ylo..yhi) is solid.
-    Cells outside the grid's sides or below its floor count as solid, above its top as air."""
+    Cells outside the grid's sides or below its floor count as solid, above its top as air.
+    Written out over the 3 x 3 window's slots and fenced once: four small `any` reduces per
+    call cost a kernel each."""
     rx, rz = xs - origin[0], zs - origin[1]
-    slot = jnp.arange(3)
-    xsel = jnp.any(xmask[:, None] & (rx[:, None] == slot[None, :]), axis=0)
-    zsel = jnp.any(zmask[:, None] & (rz[:, None] == slot[None, :]), axis=0)
-    outside = jnp.any(xmask & ((rx < 0) | (rx > 2))) | jnp.any(zmask & ((rz < 0) | (rz > 2)))
-    hit = jnp.any((xsel[:, None] & zsel[None, :]) & ((cols & _y_bits(ylo, yhi)) != 0))
-    return hit | outside | (ylo < 0)
+    ybits = _y_bits(ylo, yhi)
+
+    def selected(r, mask, slot):
+        return functools.reduce(jnp.logical_or, [mask[i] & (r[i] == slot) for i in range(len(r))])
+
+    def outside(r, mask):
+        return functools.reduce(
+            jnp.logical_or, [mask[i] & ((r[i] < 0) | (r[i] > 2)) for i in range(len(r))]
+        )
+
+    xsel = [selected(rx, xmask, s) for s in range(3)]
+    zsel = [selected(rz, zmask, s) for s in range(3)]
+    hits = [xsel[i] & zsel[j] & ((cols[i, j] & ybits) != 0) for i in range(3) for j in range(3)]
+    hit = functools.reduce(jnp.logical_or, hits) | outside(rx, xmask) | outside(rz, zmask)
+    return fence(hit | (ylo < 0))
 
 
 def _span(lo: jax.Array, hi: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:
