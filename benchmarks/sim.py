@@ -59,48 +59,53 @@ TARGETS = {"skeleton_arena_tree": 1_000_000, "obstacle_arena": 1_000_000,
            "mob_rotation": 1_000_000, "skeleton_arena": 1_000_000, "house_building": 500_000}
 
 
-FLOOR_NOTES = """### Where a step's time goes, and the floor (session 3)
+FLOOR_NOTES = """### Where a step's time goes, and the floor (session 4)
 
 CPU time per step at 4096 worlds, 20 scanned steps of random commands, median of 5 (the 'step
-(whole)' and 'step + observe' measurement of `benchmarks/sim_profile.py`), session-start and
-final checkouts timed back to back at load ~6-7; process CPU time, robust to load:
+(whole)' and 'step + observe' nets of `benchmarks/sim_profile.py`), session-4 start and final
+checkouts timed back to back at load ~3 (a training run beside them); process CPU time:
 
 | | step before | step after | step + observe before | after |
 |---|---|---|---|---|
-| skeleton_arena | 12.9 ms | 9.7 ms | 16.3 ms | 13.9 ms |
-| obstacle_arena | 12.9 ms | 9.7 ms | 16.1 ms | 14.3 ms |
-| mob_rotation | 12.6 ms | 9.6 ms | 16.2 ms | 14.1 ms |
-| house_building | 13.1 ms | 10.9 ms | 17.3 ms | 15.7 ms |
+| skeleton_arena | 8.97 ms | 7.41 ms | 13.47 ms | 10.35 ms |
+| obstacle_arena | 9.23 ms | 7.48 ms | 13.75 ms | 10.48 ms |
+| mob_rotation | 9.15 ms | 7.43 ms | 13.48 ms | 10.55 ms |
+| house_building | 10.04 ms | 9.44 ms | 15.59 ms | 13.98 ms |
 
-What helped: solid-column bit masks kept in `World.columns` and updated only where a block is
-mined or placed (agent and mob collision read 9 numbers instead of a 3 x Y x 3 block window;
-agent motion alone 2.35 -> 1.51 ms); arrows and dropped items test those masks
-(2.4 MB for the batch) instead of the grids (19 MB); the per-tick noise as an unrolled Threefry
-(`sims.noise`, bit-identical to `uniform(fold_in(key, tick))`; JAX's CPU lowering is a rolled
-loop of ~80 kernels). What did not: writing short-axis reductions (norms, any/all over 2-9
-elements, one-hot reads) as elementwise chains made the step 3-5x slower: XLA:CPU then fuses
-long producer chains into each consumer and recomputes them per element (the 20 Threefry rounds
-re-ran inside the 16-cell arrow gather); reduces are the only fusion fences it keeps
-(`optimization_barrier` is dropped on CPU).
+Observe + Figure 13 tick + step (the `skeleton_arena_tree` run, 10 steps per call, median of
+7): 8.8-9.3 ms CPU per step before, 7.3-7.8 ms after. Kernels per step hardly moved (the scan
+body 246 -> 237: 197 fusions and 39 copies, plus the eye ray's scan of 17 kernels x 10 cells):
+the number of kernels is not what bounds a step. A per-kernel trace (`jax.profiler` on CPU)
+shows the time in a few loop fusions: XLA:CPU fuses a producer chain into every consumer and
+re-runs it for each output element, and a fusion that holds a gather runs scalar code. The
+arrows' 4 x 4 column-mask gather re-ran the per-tick Threefry hash and the arrow spawn for each
+of its 16 elements (0.81 ms of one step).
 
-The floor. A step is ~265 XLA:CPU kernels (219 fusions, 46 copies) plus the eye ray's 10-cell
-walk (a scan of ~17 kernels per cell) ~ 435 kernels, ~22 us of CPU each at 4096 worlds; an
-empty scan step with the command draw costs 0.23 ms. Gathers per world-step: 51 cells (eye ray
-10 and placement 1 and mob step-up 1 from the grid; collision windows 9 + 9, arrows 4 x 4 and
-drops 4 from the column masks; the mask update 1) and 2 one-cell scatters; observe adds 36
-(surroundings). At the measured 26 / 81 / 339 ns per world for 1 / 10 / 36 cells they cost
-~0.5 us per world-step, ~2 ms of the step's CPU; all but ~10 of the 18 window cells (the
-agent's box spans at most 2 x 2 columns) are irreducible under these mechanics (a DDA reads
-every cell it crosses; each live arrow checks 4 points per tick). Memory traffic is not the
-bound: of the 5.6 KB per world the 4.6 KB grid is touched only at gathered cells; the rest is
-read and written once per step, ~4 MB per step at 4096 worlds (~0.4 ms at 10 GB/s). The bound
-is the number of kernels times XLA:CPU's per-element cost on 4096-wide arrays of 3-vectors:
-1,000,000 world-steps/s at 4096 worlds needs observe + tick + step in 4.1 ms of wall time;
-step + observe alone take 13.9 ms of CPU. XLA's 2-way intra-op split does not pay here (the
-step pinned to one core ran 8.3 ms wall vs 9.8 ms on two, same window), so the second core
-would only help through sharding the batch (two devices via
-`--xla_force_host_platform_device_count=2`), which could not be measured under the session's
-load (pmap over 2 x 2048: 14.4 ms vs 9.7 ms unsharded, load ~6.5)."""
+What helped: `sims.fusion.fence`, a no-op integer reduce that XLA keeps as a fusion boundary,
+around gathers (indices and gathered values), on the per-tick noise and on the arrows spawned
+this tick (that gather 0.81 -> 0.29 ms); short norms as a fenced sum of squares
+(`sims.physics.length`) instead of `jnp.linalg.norm`, whose reduce XLA hands to YNNPACK at ~0.1-
+0.4 ms a call (-0.7 ms a step); box collision's solid test written out over the 3 x 3 column
+window with one fence instead of four small any-reduces per sweep (agent motion 1.28 -> 0.84
+ms, mobs 1.20 -> 0.85 ms). Outputs unchanged bit for bit (the ray against the old one on 20,000
+rays; the whole suite of tests/sims). What did not: the eye ray in closed form (each axis's
+boundary times, the walk's order by counting earlier crossings: the 3 x 10 x 3 x 10 comparison
+is a scalar reduce loop, 6.6 ms fenced, no gain unfenced), the walk unrolled (0.95 -> 1.14 ms;
+fenced per cell 2.0 ms), a select chain for the first hit, select chains for small table reads
+(+0.3 ms), unrolled min/max in the slab tests (no change), unfenced sums of squares for norms
+(+4.5 ms: the hash then fused into the arrow gather again), XLA flags turning XNNPACK or
+YNNPACK fusions off (no gain; without YNNPACK one reduce took 3.9 ms). The ray is cast once
+per tick (`observe` reads `World.aim`).
+
+The floor. At 4096 worlds a step is now ~1.8 us of CPU per world; its largest kernels are the
+gathers, ~10-20 ns per gathered element in scalar code (the eye ray's 10 grid cells ~0.45 ms
+from the 19 MB batch of grids, the arrows' 16 mask reads ~0.3 ms, the collision windows), the
+ray's 10-cell scan (~0.5 ms, 170 small kernels) and ~2 ms of small per-world kernels of the
+glue (melee, placement, drops, damage, bookkeeping). 1,000,000 world-steps/s at 4096 worlds
+needs observe + tick + step in 4.1 ms of wall time: at 7.3-7.8 ms of CPU that takes XLA's
+2-way split of kernels and threads to gain 1.8-1.9x, against the ~1.45-1.8x measured (wall
+vs CPU of the same run, quiet to loaded); splitting the batch over two devices did not gain
+(`sim_2dev` below)."""
 
 
 def random_commands(key: jax.Array, n: int) -> commands.Command:
@@ -349,6 +354,7 @@ def main() -> None:
     steps = args.steps or (10 if args.quick else 50)
     repeats = args.repeats or (3 if args.quick else 5)
     t_start = time.perf_counter()
+    load_start = os.getloadavg()[0]
 
     rates: dict[str, dict[int, float]] = {}
     bytes_per_world: dict[str, int] = {}
@@ -421,6 +427,8 @@ def main() -> None:
             lines.append(f"- {k}: {got:,.0f} vs {target:,} ({'met' if got >= target else 'MISSED'}"
                          f"{vs})")
     lines += [f"- note: {n}" for n in notes]
+    lines += ["", f"Load average (1 min) at the start and end of the run: {load_start:.2f}, "
+              f"{os.getloadavg()[0]:.2f} (2 cores)."]
     if DEVICES > 1:
         lines += ["", f"Both simulators ran with `--devices {DEVICES}`: XLA's CPU client split "
                   f"into {DEVICES} devices of one thread each "

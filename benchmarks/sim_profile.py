@@ -7,14 +7,24 @@ are timed in interleaved rounds and the median per part is quoted, minus the med
 scan (the carry alone). Also: the cost of one grid gather per world and of a whole-grid pass.
 
     python benchmarks/sim_profile.py [--scenario skeleton_arena] [--batch 4096] [--steps 20]
+    python benchmarks/sim_profile.py --kernels 25   # the step's slowest XLA kernels instead
+
+`--kernels N` traces the scanned step with `jax.profiler` and lists the N kernels (fusions,
+copies, the eye ray's while loop) with the most wall time per step, and the kernels per step:
+a guide to which fusion to split, not a timing (the trace's wall time includes other load).
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
+import glob
+import gzip
 import importlib
+import json
 import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -108,6 +118,32 @@ def parts() -> dict[str, tuple[Callable, bool]]:
     }
 
 
+def kernel_trace(run: Callable, worlds: Any, steps: int, top: int) -> None:
+    """Print the `top` kernels by wall time per step in a `jax.profiler` trace of `run`."""
+    jax.block_until_ready(run(worlds, jax.random.key(5)))
+    calls = 3
+    with tempfile.TemporaryDirectory() as trace_dir:
+        with jax.profiler.trace(trace_dir, create_perfetto_trace=True):
+            for r in range(calls):
+                worlds = jax.block_until_ready(run(worlds, jax.random.key(6 + r)))
+        path = glob.glob(f"{trace_dir}/**/perfetto_trace.json.gz", recursive=True)[0]
+        with gzip.open(path) as f:
+            trace = json.load(f)
+    events = trace["traceEvents"] if isinstance(trace, dict) else trace
+    total: collections.Counter = collections.Counter()
+    count: collections.Counter = collections.Counter()
+    host = ("$", "Thunk", "Pjit", "Common", "Slinky")  # Python frames and executor spans
+    for e in events:
+        if e.get("ph") == "X" and not e["name"].startswith(host):
+            total[e["name"]] += e["dur"]
+            count[e["name"]] += 1
+    per = calls * steps
+    print(f"\nkernel events per step {sum(count.values()) / per:.0f}, their wall time "
+          f"{sum(total.values()) / per / 1e3:.2f} ms per step (nested loops count twice)")
+    for name, us in total.most_common(top):
+        print(f"  {us / per:9.1f} us  x{count[name] / per:5.1f}  {name}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="skeleton_arena")
@@ -115,6 +151,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--only", nargs="*", help="names (substrings) of the parts to time")
+    ap.add_argument("--kernels", type=int, metavar="N", help="list the step's N slowest kernels")
     args = ap.parse_args()
     n, steps = args.batch, args.steps
     params, static = sims.make_scenario(args.scenario)
@@ -124,6 +161,10 @@ def main() -> None:
     warm = scan_part(lambda w, c, p: sims.step(w, c, p), n, 30, params, True)
     worlds = jax.block_until_ready(warm(worlds, jax.random.key(2)))  # arrows in flight
 
+    if args.kernels:
+        step_run = scan_part(lambda w, c, p: sims.step(w, c, p), n, steps, params, True)
+        kernel_trace(step_run, worlds, steps, args.kernels)
+        return
     chosen = {k: v for k, v in parts().items()
               if not args.only or k.startswith("empty") or any(s in k for s in args.only)}
     runs = {}
