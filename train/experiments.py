@@ -265,6 +265,30 @@ def dqn_algorithm(budget: Budget) -> DQNConfig:
     )
 
 
+FAST_DQN_REWARD_SCALE = 1.0
+"""`dqn_fast_algorithm`'s nodes learn from Table 2's reward unscaled, as SB3's DQN does."""
+
+
+def dqn_fast_algorithm(budget: Budget) -> DQNConfig:
+    """DQN tuned to beat Manual soonest in wall time (`benchmarks/train_tree.py`), after SB3's
+    recipe: a plain DQN (no dueling, no double Q) on the unscaled reward
+    (`FAST_DQN_REWARD_SCALE`), where the Huber loss counts the +-1000 events' TD errors by their
+    sign, so they do not swamp the damage terms; a constant learning rate of 1e-3, batches of
+    512 at replay ratio 2, the target copied every rollout chunk, exploration over the run's
+    first 5%. On 4 seeds at 1024 worlds it beat Manual within 17-26 chunks and stayed above it;
+    Experiment 1's settings (scaled reward, dueling double DQN) swung between winning and losing
+    every mission from one chunk to the next."""
+    chunk = budget.num_worlds * budget.dqn_rollout_steps
+    batch = 512
+    return DQNConfig(
+        buffer_size=max(200_000, chunk), batch_size=batch, learning_rate=1e-3, anneal_lr=False,
+        gamma=0.99, learning_starts=chunk, gradient_steps=max(4, 2 * chunk // batch),
+        target_update_interval=chunk, exploration_fraction=0.05, exploration_final_eps=0.05,
+        double_q=False, dueling=False, widths=(64, 64), total_timesteps=budget.total_steps,
+        num_envs=budget.num_worlds, train_freq=budget.dqn_rollout_steps, updates_per_call=1,
+    )
+
+
 def ppo_algorithm(budget: Budget) -> PPOConfig:
     """PPO for many worlds: the thesis's 64-64 MLP (tanh), 4 epochs of 4 minibatches per
     rollout chunk, entropy bonus 0.01."""
@@ -276,18 +300,31 @@ def ppo_algorithm(budget: Budget) -> PPOConfig:
     )
 
 
+DQN_SETTINGS = ("exp1", "fast")
+"""`learning_setup`'s DQN settings: Experiment 1's (`dqn_algorithm`) or the wall-time-fast
+ones of `benchmarks/train_tree.py` (`dqn_fast_algorithm`)."""
+
+
 def learning_setup(config: Configuration, budget: str | Budget,
-                   worlds: SimWorlds | None = None) -> TreeLearningSetup:
+                   worlds: SimWorlds | None = None, dqn_settings: str = "exp1"
+                   ) -> TreeLearningSetup:
     """The tree, worlds and Fight node's learner of a learned configuration."""
     if not config.learned:
         raise ExperimentError(f"configuration {config.name!r} ({config.kind}) is not trained")
+    if dqn_settings not in DQN_SETTINGS:
+        raise ExperimentError(f"dqn_settings must be one of {DQN_SETTINGS}, got "
+                              f"{dqn_settings!r}")
     budget = budget_of(budget)
-    algorithm = dqn_algorithm(budget) if config.kind == "dqn" else ppo_algorithm(budget)
+    fast = dqn_settings == "fast"
+    if config.kind == "dqn":
+        algorithm = dqn_fast_algorithm(budget) if fast else dqn_algorithm(budget)
+        scale = FAST_DQN_REWARD_SCALE if fast else DQN_REWARD_SCALE
+    else:
+        algorithm, scale = ppo_algorithm(budget), 1.0
     return TreeLearningSetup(
         tree=config.tree(), env=worlds or exp1_worlds(),
-        learners={tt.FIGHT_NODE: NodeLearner(
-            algorithm, reward=fight_reward,
-            reward_scale=DQN_REWARD_SCALE if config.kind == "dqn" else 1.0)},
+        learners={tt.FIGHT_NODE: NodeLearner(algorithm, reward=fight_reward,
+                                             reward_scale=scale)},
         config=budget.tree_config(config.kind), mission_reward=fight_reward)
 
 
@@ -488,10 +525,11 @@ def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
 
 __all__ = [
     "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "DQN_REPLAY_RATIO",
-    "DQN_REWARD_SCALE", "EVAL_MODES", "EXP1",
-    "EXP1_OVERRIDES", "EXP1_TEMPERATURE", "EXPERIMENTS", "ExperimentError", "PREDICT_TEMPERATURE",
-    "THESIS_MEAN_REWARD", "budget_of",
-    "configuration", "dqn_algorithm", "evaluate_fixed", "evaluate_policy", "evaluation_params",
-    "exp1_worlds", "experiment_configurations", "learning_setup", "load_policy", "ppo_algorithm",
-    "replace_budget", "run_configurations", "run_experiment", "save_policy", "train_configuration",
+    "DQN_REWARD_SCALE", "DQN_SETTINGS", "EVAL_MODES", "EXP1", "EXP1_OVERRIDES",
+    "EXP1_TEMPERATURE", "EXPERIMENTS", "ExperimentError", "FAST_DQN_REWARD_SCALE",
+    "PREDICT_TEMPERATURE", "THESIS_MEAN_REWARD", "budget_of", "configuration", "dqn_algorithm",
+    "dqn_fast_algorithm", "evaluate_fixed", "evaluate_policy", "evaluation_params",
+    "exp1_worlds", "experiment_configurations", "learning_setup", "load_policy",
+    "ppo_algorithm", "replace_budget", "run_configurations", "run_experiment", "save_policy",
+    "train_configuration",
 ]

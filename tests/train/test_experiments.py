@@ -59,6 +59,24 @@ def test_learning_setups_build_for_every_learned_row():
                 ex.learning_setup(c, "tiny")
 
 
+def test_fast_dqn_settings_learn_from_the_unscaled_reward_at_replay_ratio_2():
+    budget = ex.replace_budget("quick", num_worlds=1024, pool_size=64)
+    setup = ex.learning_setup(ex.configuration("DQN 5 obs"), budget, dqn_settings="fast")
+    learner = setup.learners["Fight"]
+    cfg = learner.algorithm
+    chunk = budget.num_worlds * budget.dqn_rollout_steps
+    assert learner.reward_scale == ex.FAST_DQN_REWARD_SCALE == 1.0
+    assert cfg.gradient_steps * cfg.batch_size == 2 * chunk
+    assert not cfg.dueling and not cfg.double_q
+    assert cfg.target_update_interval == cfg.learning_starts == chunk
+    exp1 = ex.learning_setup(ex.configuration("DQN 5 obs"), budget).learners["Fight"]
+    assert exp1.reward_scale == ex.DQN_REWARD_SCALE and exp1.algorithm.dueling
+    ppo = ex.learning_setup(ex.configuration("PPO 5 obs"), budget, dqn_settings="fast")
+    assert ppo.learners["Fight"].kind == "ppo"  # the DQN settings leave PPO rows alone
+    with pytest.raises(ex.ExperimentError, match="dqn_settings"):
+        ex.learning_setup(ex.configuration("DQN 5 obs"), budget, dqn_settings="fastest")
+
+
 def test_evaluation_params_say_how_each_node_acts():
     from train.tree_train import make_tree_trainer
 
