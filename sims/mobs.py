@@ -9,7 +9,7 @@ from flax import struct
 
 from sims import constants as const
 from sims.combat import explosion_damage
-from sims.grid import cell_of, solid_at
+from sims.grid import cell_of, solid_in_columns
 from sims.lookup import take
 from sims.physics import length, move_box, vertical_motion
 from sims.state import Mobs, Params
@@ -81,7 +81,9 @@ def act(
     speed = take(params.mob_speed, kind)
 
     ahead = mobs.pos + jnp.stack([wish[:, 0] * 0.6, jnp.full_like(dist, 0.5), wish[:, 1] * 0.6], -1)
-    step_up = solid_at(grid, cell_of(ahead)) & mobs.on_ground & jnp.any(wish != 0, axis=-1)
+    a = cell_of(ahead)  # solid there: read from the column masks, not the batch's 19 MB of grids
+    blocked_ahead = solid_in_columns(columns, grid.shape[1], a[:, 0], a[:, 1], a[:, 2])
+    step_up = blocked_ahead & mobs.on_ground & jnp.any(wish != 0, axis=-1)
     vy = jnp.where(step_up, params.jump_velocity, mobs.vel[:, 1])
     vy = jnp.where(vy == 0, -1e-3, vy)  # a resting body probes the ground below it
     delta = jnp.stack(
