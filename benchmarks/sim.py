@@ -63,49 +63,51 @@ FLOOR_NOTES = """### Where a step's time goes, and the floor (session 4)
 
 CPU time per step at 4096 worlds, 20 scanned steps of random commands, median of 5 (the 'step
 (whole)' and 'step + observe' nets of `benchmarks/sim_profile.py`), session-4 start and final
-checkouts timed back to back at load ~3 (a training run beside them); process CPU time:
+checkouts timed back to back at load 3-5 (a training run beside them); process CPU time:
 
 | | step before | step after | step + observe before | after |
 |---|---|---|---|---|
-| skeleton_arena | 8.97 ms | 7.41 ms | 13.47 ms | 10.35 ms |
-| obstacle_arena | 9.23 ms | 7.48 ms | 13.75 ms | 10.48 ms |
-| mob_rotation | 9.15 ms | 7.43 ms | 13.48 ms | 10.55 ms |
-| house_building | 10.04 ms | 9.44 ms | 15.59 ms | 13.98 ms |
+| skeleton_arena | 9.71 ms | 7.50 ms | 13.93 ms | 10.89 ms |
+| obstacle_arena | 9.90 ms | 7.76 ms | 13.78 ms | 11.53 ms |
+| mob_rotation | 9.57 ms | 7.57 ms | 13.85 ms | 10.81 ms |
+| house_building | 9.96 ms | 8.17 ms | 15.82 ms | 12.29 ms |
 
-Observe + Figure 13 tick + step (the `skeleton_arena_tree` run, 10 steps per call, median of
-7): 8.8-9.3 ms CPU per step before, 7.3-7.8 ms after. Kernels per step hardly moved (the scan
-body 246 -> 237: 197 fusions and 39 copies, plus the eye ray's scan of 17 kernels x 10 cells):
-the number of kernels is not what bounds a step. A per-kernel trace (`jax.profiler` on CPU)
-shows the time in a few loop fusions: XLA:CPU fuses a producer chain into every consumer and
-re-runs it for each output element, and a fusion that holds a gather runs scalar code. The
-arrows' 4 x 4 column-mask gather re-ran the per-tick Threefry hash and the arrow spawn for each
-of its 16 elements (0.81 ms of one step).
+Observe + Figure 13 tick + step (the `skeleton_arena_tree` run, 10 steps per call, median of 7):
+8.8-9.3 ms CPU per step before, 7.1-7.3 ms after (4.6 ms of wall time, ~880k world-steps/s, when
+both cores were free, one change earlier). Kernels per step hardly moved (the scan body 246 ->
+237: 197 fusions and 39 copies, plus the eye ray's scan of 17 kernels x 10 cells): the number of
+kernels is not what bounds a step. A per-kernel trace (`jax.profiler` on CPU) shows the time in
+a few loop fusions: XLA:CPU fuses a producer chain into every consumer and re-runs it for each
+output element, and a fusion that holds a gather runs scalar code. The arrows' 4 x 4 column-mask
+gather re-ran the per-tick Threefry hash and the arrow spawn for each of its 16 elements (0.81
+ms of one step).
 
 What helped: `sims.fusion.fence`, a no-op integer reduce that XLA keeps as a fusion boundary,
 around gathers (indices and gathered values), on the per-tick noise and on the arrows spawned
 this tick (that gather 0.81 -> 0.29 ms); short norms as a fenced sum of squares
-(`sims.physics.length`) instead of `jnp.linalg.norm`, whose reduce XLA hands to YNNPACK at ~0.1-
-0.4 ms a call (-0.7 ms a step); box collision's solid test written out over the 3 x 3 column
-window with one fence instead of four small any-reduces per sweep (agent motion 1.28 -> 0.84
-ms, mobs 1.20 -> 0.85 ms). Outputs unchanged bit for bit (the ray against the old one on 20,000
-rays; the whole suite of tests/sims). What did not: the eye ray in closed form (each axis's
-boundary times, the walk's order by counting earlier crossings: the 3 x 10 x 3 x 10 comparison
-is a scalar reduce loop, 6.6 ms fenced, no gain unfenced), the walk unrolled (0.95 -> 1.14 ms;
-fenced per cell 2.0 ms), a select chain for the first hit, select chains for small table reads
-(+0.3 ms), unrolled min/max in the slab tests (no change), unfenced sums of squares for norms
-(+4.5 ms: the hash then fused into the arrow gather again), XLA flags turning XNNPACK or
-YNNPACK fusions off (no gain; without YNNPACK one reduce took 3.9 ms). The ray is cast once
-per tick (`observe` reads `World.aim`).
+(`sims.physics.length`) instead of `jnp.linalg.norm`, whose reduce XLA hands to YNNPACK at
+~0.1-0.4 ms a call (-0.7 ms a step); box collision's solid test written out over the 3 x 3
+column window with one fence instead of four small any-reduces per sweep (agent motion 1.28 ->
+0.84 ms, mobs 1.20 -> 0.85 ms); a mob's step-up test reading the column masks instead of a grid
+cell (a cache miss per world in the 19 MB batch of grids; -0.2 to -0.5 ms). Outputs unchanged
+bit for bit (the ray against the old one on 20,000 rays; the whole suite of tests/sims). What
+did not: the eye ray in closed form (each axis's boundary times, the walk's order by counting
+earlier crossings: the 3 x 10 x 3 x 10 comparison is a scalar reduce loop, 6.6 ms fenced, no
+gain unfenced), the walk unrolled (0.95 -> 1.14 ms; fenced per cell 2.0 ms), a select chain for
+the first hit, select chains for small table reads (+0.3 ms), unrolled min/max in the slab tests
+(no change), unfenced sums of squares for norms (+4.5 ms: the hash then fused into the arrow
+gather again), XLA flags turning XNNPACK or YNNPACK fusions off (no gain; without YNNPACK one
+reduce took 3.9 ms). The ray is cast once per tick (`observe` reads `World.aim`).
 
 The floor. At 4096 worlds a step is now ~1.8 us of CPU per world; its largest kernels are the
 gathers, ~10-20 ns per gathered element in scalar code (the eye ray's 10 grid cells ~0.45 ms
 from the 19 MB batch of grids, the arrows' 16 mask reads ~0.3 ms, the collision windows), the
-ray's 10-cell scan (~0.5 ms, 170 small kernels) and ~2 ms of small per-world kernels of the
-glue (melee, placement, drops, damage, bookkeeping). 1,000,000 world-steps/s at 4096 worlds
-needs observe + tick + step in 4.1 ms of wall time: at 7.3-7.8 ms of CPU that takes XLA's
-2-way split of kernels and threads to gain 1.8-1.9x, against the ~1.45-1.8x measured (wall
-vs CPU of the same run, quiet to loaded); splitting the batch over two devices did not gain
-(`sim_2dev` below)."""
+ray's 10-cell scan (~0.5 ms, 170 small kernels) and ~2 ms of small per-world kernels of the glue
+(melee, placement, drops, damage, bookkeeping). 1,000,000 world-steps/s at 4096 worlds needs
+observe + tick + step in 4.1 ms of wall time: at 7.1-7.3 ms of CPU (8.4-8.7 ms when XLA runs it
+on both cores) that takes a 2-core gain of 1.75x or more over the loaded CPU time, against the
+~1.5-1.8x measured (4.6-4.7 ms wall when both cores were free); splitting the batch over two
+devices did not gain (`sim_2dev` below)."""
 
 
 def random_commands(key: jax.Array, n: int) -> commands.Command:
