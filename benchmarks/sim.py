@@ -97,7 +97,13 @@ gain unfenced), the walk unrolled (0.95 -> 1.14 ms; fenced per cell 2.0 ms), a s
 the first hit, select chains for small table reads (+0.3 ms), unrolled min/max in the slab tests
 (no change), unfenced sums of squares for norms (+4.5 ms: the hash then fused into the arrow
 gather again), XLA flags turning XNNPACK or YNNPACK fusions off (no gain; without YNNPACK one
-reduce took 3.9 ms). The ray is cast once per tick (`observe` reads `World.aim`).
+reduce took 3.9 ms). The ray is cast once per tick (`observe` reads `World.aim`). Nor did the
+ray finding its hit in cache-resident filled-column masks (a second `World` mask of the non-air
+cells, kept by `write_block`) and reading the grid at the one hit cell (bit-identical on 20,000
+rays): the ray 1.54-1.56 -> 1.42-1.47 ms CPU, the step 8.33-8.57 -> 8.48-8.53 ms (its upkeep),
+the tree run 905-944k -> 890-903k world-steps/s (A/B, one window); in isolation the walk plus a
+10-cell gather costs the same from the grid as from the masks (0.56 vs 0.55 ms): the gathers are
+bound by their scalar code, not by the grids missing the cache.
 
 The floor. At 4096 worlds a step is now ~1.8 us of CPU per world; its largest kernels are the
 gathers, ~10-20 ns per gathered element in scalar code (the eye ray's 10 grid cells ~0.45 ms
