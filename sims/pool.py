@@ -3,6 +3,8 @@ so no world is generated inside the step loop."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 
@@ -27,22 +29,55 @@ def make_pool(
     )
 
 
+def _select(done: jax.Array, new: Any, old: Any) -> Any:
+    def pick(n: jax.Array, o: jax.Array) -> jax.Array:
+        return jnp.where(done.reshape(done.shape + (1,) * (o.ndim - 1)), n, o)
+
+    return jax.tree.map(pick, new, old)
+
+
+def sparse_reset_limit(batch: int) -> int:
+    """How many finished worlds a tick replaces by scattering (`replace_finished`): 1/16 of the
+    batch, at least 8; more in one tick fall back to the dense select."""
+    return min(batch, max(8, batch // 16))
+
+
+def replace_finished(done: jax.Array, pick: jax.Array, pool: Any, current: Any) -> Any:
+    """`current` (any batched pytree) with each finished world `i` (`done[i]`) replaced by
+    `pool[pick[i]]`.
+
+    Few worlds finish in a tick, so the usual path scatters just those (up to
+    `sparse_reset_limit`) into `current` in place; a gather and select over the whole batch
+    (whole voxel grids) cost ~9 ms a tick at 4096 worlds. More finished worlds than the limit
+    take that dense path. Both paths give the same result."""
+    batch = done.shape[0]
+    limit = sparse_reset_limit(batch)
+
+    def sparse(cur: Any) -> Any:
+        rows = jnp.nonzero(done, size=limit, fill_value=batch)[0]  # `batch`: no world, dropped
+        src = pick[jnp.minimum(rows, batch - 1)]
+        return jax.tree.map(lambda c, p: c.at[rows].set(p[src], mode="drop"), cur, pool)
+
+    def dense(cur: Any) -> Any:
+        return _select(done, jax.tree.map(lambda p: p[pick], pool), cur)
+
+    return jax.lax.cond(done.sum() <= limit, sparse, dense, current)
+
+
+def rotation_pick(key: jax.Array, mission: jax.Array, size: int, n_mob_types: int = 1
+                  ) -> jax.Array:
+    """For each world (its `mission` number), a random pool index whose enemy type is the next
+    in rotation (pool world i has type i mod `n_mob_types`)."""
+    groups = max(size // n_mob_types, 1)
+    pick = jax.random.randint(key, mission.shape, 0, groups) * n_mob_types
+    return jnp.minimum(pick + (mission + 1) % n_mob_types, size - 1)
+
+
 def reset_done(worlds: World, pool: World, key: jax.Array, n_mob_types: int = 1) -> World:
     """Replace each world whose mission is over by a pool world (picked at random, keeping the
     mob rotation: the new world's enemy type is the next one after the finished world's); the
-    mission counter carries on. Only a gather and a select over the tree."""
+    mission counter carries on. Only the finished worlds are written (`replace_finished`)."""
     finished = worlds.mission_over
-    batch = finished.shape[0]
-    size = pool.mission.shape[0]
-    groups = max(size // n_mob_types, 1)
-    next_mission = worlds.mission + 1
-    pick = jax.random.randint(key, (batch,), 0, groups) * n_mob_types + next_mission % n_mob_types
-    pick = jnp.minimum(pick, size - 1)
-    fresh = jax.tree.map(lambda p: p[pick], pool)
-    fresh = fresh.replace(mission=next_mission)
-
-    def choose(new, old):
-        mask = finished.reshape((batch,) + (1,) * (old.ndim - 1))
-        return jnp.where(mask, new, old)
-
-    return jax.tree.map(choose, fresh, worlds)
+    pick = rotation_pick(key, worlds.mission, pool.mission.shape[0], n_mob_types)
+    new = replace_finished(finished, pick, pool, worlds)
+    return new.replace(mission=jnp.where(finished, worlds.mission + 1, worlds.mission))

@@ -16,7 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from train.tree_env import SimWorlds, replace_finished
+from sims.pool import replace_finished
+from train.tree_env import SimWorlds
 
 
 def inverse_length_weights(mean_lengths: Sequence[float]) -> tuple[float, ...]:

@@ -20,6 +20,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from sims.pool import replace_finished, rotation_pick
+
 Obs = dict[str, jax.Array]
 
 
@@ -28,40 +30,6 @@ class Pool(NamedTuple):
 
     obs: Obs
     state: Any
-
-
-def _select(done: jax.Array, new: Any, old: Any) -> Any:
-    def pick(n: jax.Array, o: jax.Array) -> jax.Array:
-        return jnp.where(done.reshape(done.shape + (1,) * (o.ndim - 1)), n, o)
-
-    return jax.tree.map(pick, new, old)
-
-
-def sparse_reset_limit(batch: int) -> int:
-    """How many finished worlds a tick replaces by scattering (`replace_finished`): 1/16 of the
-    batch, at least 8; more in one tick falls back to the dense select."""
-    return min(batch, max(8, batch // 16))
-
-
-def replace_finished(done: jax.Array, pick: jax.Array, pool: Any, current: Any) -> Any:
-    """`current` (batched) with each finished world `i` (`done[i]`) replaced by `pool[pick[i]]`.
-
-    Few worlds finish in a tick, so the usual path scatters just those (up to
-    `sparse_reset_limit`) into `current` in place; a gather and select over the whole batch
-    (whole voxel grids) cost ~9 ms a tick at 4096 worlds. More finished worlds than the limit
-    take that dense path. Both paths give the same result."""
-    batch = done.shape[0]
-    limit = sparse_reset_limit(batch)
-
-    def sparse(cur: Any) -> Any:
-        rows = jnp.nonzero(done, size=limit, fill_value=batch)[0]  # `batch`: no world, dropped
-        src = pick[jnp.minimum(rows, batch - 1)]
-        return jax.tree.map(lambda c, p: c.at[rows].set(p[src], mode="drop"), cur, pool)
-
-    def dense(cur: Any) -> Any:
-        return _select(done, jax.tree.map(lambda p: p[pick], pool), cur)
-
-    return jax.lax.cond(done.sum() <= limit, sparse, dense, current)
 
 
 class WorldEnv:
@@ -182,15 +150,10 @@ class SimWorlds(WorldEnv):
     def reset_done(self, key, pool, obs, state, done):
         """As `sims.reset_done` (the mob rotation carries on: the next world's enemy type follows
         the finished one's), with the pool worlds' observations gathered, not recomputed."""
-        n_types = int(self.static.n_mob_types)
-        size = pool.state.mission.shape[0]
-        groups = max(size // n_types, 1)
-        next_mission = state.mission + 1
-        pick = jax.random.randint(key, done.shape, 0, groups) * n_types + next_mission % n_types
-        pick = jnp.minimum(pick, size - 1)
+        pick = rotation_pick(key, state.mission, pool.state.mission.shape[0],
+                             int(self.static.n_mob_types))
         obs, new_state = replace_finished(done, pick, (pool.obs, pool.state), (obs, state))
-        return obs, new_state.replace(mission=jnp.where(done, next_mission, state.mission))
+        return obs, new_state.replace(mission=jnp.where(done, state.mission + 1, state.mission))
 
 
-__all__ = ["FunctionalWorlds", "Pool", "SimWorlds", "WorldEnv", "replace_finished",
-           "sparse_reset_limit"]
+__all__ = ["FunctionalWorlds", "Pool", "SimWorlds", "WorldEnv"]

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train.tree_env import replace_finished, sparse_reset_limit
+from sims.pool import replace_finished, sparse_reset_limit
 
 BATCH, POOL = 64, 10
 
