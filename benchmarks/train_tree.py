@@ -207,11 +207,7 @@ def run_sb3(worlds: Any, budget_s: float, check_every: int, manual: float,
         train_s = time.perf_counter() - callback.start - callback.eval_s
         runs.append({"seed": seed, "steps": model.num_timesteps, "train_s": train_s,
                      "seconds_to_beat_manual": callback.beat, "best_eval": callback.best})
-    steps = sum(r["steps"] for r in runs)
-    train_s = sum(r["train_s"] for r in runs)
-    return {"steps": steps, "train_s": train_s, "steps_per_s": steps / train_s,
-            "seconds_to_beat_manual": median_time([r["seconds_to_beat_manual"] for r in runs]),
-            "runs": runs, "budget_s": budget_s}
+    return pooled(runs, budget_s=budget_s)
 
 
 # ---------------------------------------------------------------- jaxbt
@@ -224,6 +220,16 @@ def median_time(times: list[float | None]) -> float | None:
     mid = ranked[len(ranked) // 2] if len(ranked) % 2 else 0.5 * (
         ranked[len(ranked) // 2 - 1] + ranked[len(ranked) // 2])
     return None if not np.isfinite(mid) else float(mid)
+
+
+def pooled(runs: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
+    """One side's figures from its per-seed runs: steps/s over all of them and the median
+    time to beat Manual."""
+    steps = sum(r["steps"] for r in runs)
+    train_s = sum(r["train_s"] for r in runs)
+    return {"steps": steps, "train_s": train_s, "steps_per_s": steps / train_s,
+            "seconds_to_beat_manual": median_time([r["seconds_to_beat_manual"] for r in runs]),
+            "runs": runs, **extra}
 
 
 def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, manual: float,
@@ -245,11 +251,11 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
     budget = ex.replace_budget("full", total_steps=total_steps, num_worlds=num_worlds,
                                pool_size=min(num_worlds, 1024), updates_per_call=per_call_updates)
     setup = ex.learning_setup(ex.configuration("DQN 5 obs"), budget, worlds, settings)
-    if replay_ratio is not None:  # gradient steps per chunk as `dqn_algorithm` sizes them
+    if replay_ratio is not None:
         learner = setup.learners[FIGHT_NODE]
         chunk = num_worlds * budget.dqn_rollout_steps
-        algorithm = learner.algorithm.replace(
-            gradient_steps=max(4, replay_ratio * chunk // learner.algorithm.batch_size))
+        algorithm = learner.algorithm.replace(gradient_steps=ex.replay_gradient_steps(
+            replay_ratio, chunk, learner.algorithm.batch_size))
         setup = replace(setup, learners={FIGHT_NODE: replace(learner, algorithm=algorithm)})
     trainer = ex.make_tree_trainer(setup)
     start = time.perf_counter()
@@ -291,11 +297,7 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
                 break
         runs.append({"seed": seed, "steps": done * per_call, "train_s": train_s,
                      "seconds_to_beat_manual": beat, "best_eval": best})
-    steps = sum(r["steps"] for r in runs)
-    train_s = sum(r["train_s"] for r in runs)
-    return {"steps": steps, "train_s": train_s, "steps_per_s": steps / train_s,
-            "seconds_to_beat_manual": median_time([r["seconds_to_beat_manual"] for r in runs]),
-            "runs": runs, "compile_s": compile_s, "replay_ratio": ratio}
+    return pooled(runs, compile_s=compile_s, replay_ratio=ratio)
 
 
 # ---------------------------------------------------------------- main

@@ -248,6 +248,12 @@ the thesis's, samples 32 per tick). At 2 (2,048 gradient steps a run) DQN 5 obs 
 continuous lost every mission on some seeds; at 16 the same seeds win all 50 (BENCHMARKS.md)."""
 
 
+def replay_gradient_steps(replay_ratio: float, chunk: int, batch_size: int) -> int:
+    """Gradient steps per rollout chunk of `chunk` ticks so that `steps * batch_size` samples
+    `replay_ratio` transitions per collected one (at least 4)."""
+    return max(4, int(replay_ratio * chunk) // batch_size)
+
+
 def dqn_algorithm(budget: Budget) -> DQNConfig:
     """DQN for many worlds: the thesis's 64-64 MLP, a larger replay and batch, gradient steps
     per rollout chunk growing with the chunk (`DQN_REPLAY_RATIO`), exploration decayed over the
@@ -257,7 +263,7 @@ def dqn_algorithm(budget: Budget) -> DQNConfig:
     return DQNConfig(
         buffer_size=max(200_000, chunk), batch_size=batch, learning_rate=5e-4, anneal_lr=True,
         gamma=0.99, learning_starts=min(10_000, max(budget.total_steps // 10, 1)),
-        gradient_steps=max(4, DQN_REPLAY_RATIO * chunk // batch),
+        gradient_steps=replay_gradient_steps(DQN_REPLAY_RATIO, chunk, batch),
         target_update_interval=max(10 * chunk, 1000), exploration_fraction=0.2,
         exploration_final_eps=0.02, double_q=True, dueling=True, widths=(64, 64),
         total_timesteps=budget.total_steps, num_envs=budget.num_worlds,
@@ -270,23 +276,20 @@ FAST_DQN_REWARD_SCALE = 1.0
 
 
 def dqn_fast_algorithm(budget: Budget) -> DQNConfig:
-    """DQN tuned to beat Manual soonest in wall time (`benchmarks/train_tree.py`), after SB3's
-    recipe: a plain DQN (no dueling, no double Q) on the unscaled reward
+    """`dqn_algorithm` tuned to beat Manual soonest in wall time (`benchmarks/train_tree.py`),
+    after SB3's recipe: a plain DQN (no dueling, no double Q) on the unscaled reward
     (`FAST_DQN_REWARD_SCALE`), where the Huber loss counts the +-1000 events' TD errors by their
     sign, so they do not swamp the damage terms; a constant learning rate of 1e-3, batches of
-    512 at replay ratio 2, the target copied every rollout chunk, exploration over the run's
-    first 5%. On 4 seeds at 1024 worlds it beat Manual within 17-26 chunks and stayed above it;
-    Experiment 1's settings (scaled reward, dueling double DQN) swung between winning and losing
-    every mission from one chunk to the next."""
+    512 at replay ratio 2, learning from the first chunk, the target copied every chunk,
+    exploration over the run's first 5%. On 4 seeds at 1024 worlds it beat Manual within 2-28
+    chunks and stayed above it; Experiment 1's settings (scaled reward, dueling double DQN)
+    swung between winning and losing every mission from one chunk to the next."""
     chunk = budget.num_worlds * budget.dqn_rollout_steps
     batch = 512
-    return DQNConfig(
-        buffer_size=max(200_000, chunk), batch_size=batch, learning_rate=1e-3, anneal_lr=False,
-        gamma=0.99, learning_starts=chunk, gradient_steps=max(4, 2 * chunk // batch),
-        target_update_interval=chunk, exploration_fraction=0.05, exploration_final_eps=0.05,
-        double_q=False, dueling=False, widths=(64, 64), total_timesteps=budget.total_steps,
-        num_envs=budget.num_worlds, train_freq=budget.dqn_rollout_steps, updates_per_call=1,
-    )
+    return dqn_algorithm(budget).replace(
+        batch_size=batch, learning_rate=1e-3, anneal_lr=False, learning_starts=chunk,
+        gradient_steps=replay_gradient_steps(2, chunk, batch), target_update_interval=chunk,
+        exploration_fraction=0.05, exploration_final_eps=0.05, double_q=False, dueling=False)
 
 
 def ppo_algorithm(budget: Budget) -> PPOConfig:
@@ -530,6 +533,6 @@ __all__ = [
     "PREDICT_TEMPERATURE", "THESIS_MEAN_REWARD", "budget_of", "configuration", "dqn_algorithm",
     "dqn_fast_algorithm", "evaluate_fixed", "evaluate_policy", "evaluation_params",
     "exp1_worlds", "experiment_configurations", "learning_setup", "load_policy",
-    "ppo_algorithm", "replace_budget", "run_configurations", "run_experiment", "save_policy",
-    "train_configuration",
+    "ppo_algorithm", "replace_budget", "replay_gradient_steps", "run_configurations",
+    "run_experiment", "save_policy", "train_configuration",
 ]
