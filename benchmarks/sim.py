@@ -273,7 +273,8 @@ def profile(scenario: str, n: int, warm_steps: int = 30) -> list[tuple[str, floa
         "placement test": (V(lambda w, c: blocks.placement(
             w.grid, w.agent, w.aim, c["place"], box(w.agent), mobs_lib.boxes(w.mobs),
             w.mobs.alive)), (worlds, cmd)),
-        "mobs": (V(lambda w: mobs_lib.act(w.grid, w.columns, w.mobs, w.agent.pos, w.tick, params)),
+        "mobs": (V(lambda w: mobs_lib.act(w.columns, w.grid.shape[1], w.mobs, w.agent.pos,
+                                          w.tick, params)),
                  (worlds,)),
         "arrows": (V(lambda w: arrows_lib.fly(w.columns, w.grid.shape[1], w.arrows,
                                               *box(w.agent), params)),

@@ -106,8 +106,8 @@ def parts() -> dict[str, tuple[Callable, bool]]:
             w.mobs.alive), False),
         "dropped items": (lambda w, c, p: blocks.update_drops(w.columns, w.grid.shape[1], w.drops,
                                                    w.agent), False),
-        "mobs": (lambda w, c, p: mobs_lib.act(w.grid, w.columns, w.mobs, w.agent.pos, w.tick,
-                                              p), False),
+        "mobs": (lambda w, c, p: mobs_lib.act(w.columns, w.grid.shape[1], w.mobs, w.agent.pos,
+                                              w.tick, p), False),
         "arrows": (lambda w, c, p: arrows_lib.fly(w.columns, w.grid.shape[1], w.arrows,
                                                   *box(w.agent), p), False),
         "per-tick noise (tick_uniform)": (lambda w, c, p: tick_uniform(  # tick moves with pos

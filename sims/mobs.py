@@ -45,15 +45,15 @@ def boxes(mobs: Mobs) -> tuple[jax.Array, jax.Array]:
 
 
 def act(
-    grid: jax.Array,
     columns: jax.Array,
+    height: int,
     mobs: Mobs,
     agent_pos: jax.Array,
     tick: jax.Array,
     params: Params,
 ) -> tuple[Mobs, MobAttacks]:
     """One tick of every mob: choose a walk, move with collision (`columns`: the world's solid
-    column masks), attack the agent."""
+    column masks, `height`: the grid's Y), attack the agent."""
     kind = mobs.kind
     to_agent = agent_pos[None, :] - mobs.pos
     dist_h = jnp.sqrt(to_agent[:, 0] ** 2 + to_agent[:, 2] ** 2)
@@ -82,7 +82,7 @@ def act(
 
     ahead = mobs.pos + jnp.stack([wish[:, 0] * 0.6, jnp.full_like(dist, 0.5), wish[:, 1] * 0.6], -1)
     a = cell_of(ahead)  # solid there: read from the column masks, not the batch's 19 MB of grids
-    blocked_ahead = solid_in_columns(columns, grid.shape[1], a[:, 0], a[:, 1], a[:, 2])
+    blocked_ahead = solid_in_columns(columns, height, a[:, 0], a[:, 1], a[:, 2])
     step_up = blocked_ahead & mobs.on_ground & jnp.any(wish != 0, axis=-1)
     vy = jnp.where(step_up, params.jump_velocity, mobs.vel[:, 1])
     vy = jnp.where(vy == 0, -1e-3, vy)  # a resting body probes the ground below it

@@ -145,7 +145,7 @@ def _advance(world: World, command: Command, params: Params) -> World:
     drops, agent = blocks.update_drops(columns, grid.shape[1], drops, agent)
 
     mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
-    mobs, attacks = mobs_lib.act(grid, columns, mobs, agent.pos, world.tick, params)
+    mobs, attacks = mobs_lib.act(columns, grid.shape[1], mobs, agent.pos, world.tick, params)
     u = tick_uniform(world.key, world.tick, 4)  # = uniform(fold_in(key, tick), (4,))
     noise = (u[:3] - 0.5) * 3.4641  # unit-variance spread (MC uses a gaussian)
     arrows = world.arrows
