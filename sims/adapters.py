@@ -24,6 +24,7 @@ from gymnasium.vector import AutoresetMode
 
 import sims
 from sims.env import SimEnv, jit_reset, jit_step
+from sims.pool import select_worlds
 from sims.state import Params
 
 
@@ -36,16 +37,6 @@ def _as_key(rng: jax.Array) -> jax.Array:
     if jax.dtypes.issubdtype(rng.dtype, jax.dtypes.prng_key):
         return rng
     return jax.random.wrap_key_data(jnp.asarray(rng, jnp.uint32))
-
-
-def _select(pred: jax.Array, a: Any, b: Any) -> Any:
-    """Per-world `where` over batched pytrees (`pred` of shape (n,))."""
-
-    def pick(x, y):
-        p = pred.reshape(pred.shape + (1,) * (x.ndim - pred.ndim))
-        return jax.lax.select(jnp.broadcast_to(p, x.shape), x, y)
-
-    return jax.tree.map(pick, a, b)
 
 
 # ----------------------------------------------------------------------------- brax
@@ -172,11 +163,11 @@ def batch_step(
     )
     replaced = jnp.where(same_step, term | trunc, reset_mask)
     fresh = _replace_finished(
-        env, k_reset, _select(jnp.broadcast_to(same_step, (n,)), stepped, worlds), pool
+        env, k_reset, select_worlds(jnp.broadcast_to(same_step, (n,)), stepped, worlds), pool
     )
-    new = _select(replaced, fresh, stepped)
+    new = select_worlds(replaced, fresh, stepped)
     blank = replaced & ~same_step
-    out_obs = _select(replaced, jax.vmap(env.observe, in_axes=(0, None))(new, params), obs)
+    out_obs = select_worlds(replaced, jax.vmap(env.observe, in_axes=(0, None))(new, params), obs)
     out = (out_obs, jnp.where(blank, 0.0, reward), term & ~blank, trunc & ~blank, obs, info)
     return (new, pool, key), out
 

@@ -29,11 +29,13 @@ def make_pool(
     )
 
 
-def _select(done: jax.Array, new: Any, old: Any) -> Any:
-    def pick(n: jax.Array, o: jax.Array) -> jax.Array:
-        return jnp.where(done.reshape(done.shape + (1,) * (o.ndim - 1)), n, o)
+def select_worlds(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
+    """Per-world `where` over batched pytrees (`pred` of shape (n,))."""
 
-    return jax.tree.map(pick, new, old)
+    def pick(a: jax.Array, b: jax.Array) -> jax.Array:
+        return jnp.where(pred.reshape(pred.shape + (1,) * (a.ndim - pred.ndim)), a, b)
+
+    return jax.tree.map(pick, on_true, on_false)
 
 
 def sparse_reset_limit(batch: int) -> int:
@@ -59,7 +61,7 @@ def replace_finished(done: jax.Array, pick: jax.Array, pool: Any, current: Any) 
         return jax.tree.map(lambda c, p: c.at[rows].set(p[src], mode="drop"), cur, pool)
 
     def dense(cur: Any) -> Any:
-        return _select(done, jax.tree.map(lambda p: p[pick], pool), cur)
+        return select_worlds(done, jax.tree.map(lambda p: p[pick], pool), cur)
 
     return jax.lax.cond(done.sum() <= limit, sparse, dense, current)
 
