@@ -160,8 +160,8 @@ def state_bytes(tree: Any) -> int:
 
 
 # ----------------------------------------------------------------------------- sims
-def sims_worlds(scenario: str, n: int) -> tuple[Any, Any]:
-    params, static = sims.make_scenario(scenario)
+def sims_worlds(scenario: str, n: int, **overrides: Any) -> tuple[Any, Any]:
+    params, static = sims.make_scenario(scenario, **overrides)
     key = jax.random.key(0)
     pool = jax.jit(lambda k: sims.make_pool(k, params, static, GENERATED))(key)
     worlds = tile(pool, n)
@@ -193,9 +193,11 @@ def sims_tree_run(params: Any, n: int, steps: int, example_world: Any) -> Callab
     def run(carry, key):
         def body(carry, k):
             worlds, tstate = carry
-            obs = jax.vmap(sims.observe, in_axes=(0, None))(worlds, params)
-            out = jax.vmap(bt.tick, in_axes=(None, 0, 0, 0))(tree_params, tstate, obs,
-                                                             jax.random.split(k, n))
+            with jax.named_scope("observe"):
+                obs = jax.vmap(sims.observe, in_axes=(0, None))(worlds, params)
+            with jax.named_scope("tick"):
+                out = jax.vmap(bt.tick, in_axes=(None, 0, 0, 0))(tree_params, tstate, obs,
+                                                                 jax.random.split(k, n))
             worlds = jax.vmap(sims.step, in_axes=(0, 0, None))(worlds, out.command, params)
             return (worlds, out.state), None
 

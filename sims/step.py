@@ -108,81 +108,98 @@ def _hurt_agent(agent: Agent, amount: jax.Array, source: jax.Array, params: Para
 
 
 def _advance(world: World, command: Command, params: Params) -> World:
-    agent = apply_settings(world.agent, command)
-    enemy_point = mobs_lib.centre(world.mobs)[0]
-    agent = apply_turning(
-        agent, command, params, enemy_point, world.mobs.alive[0], target_point(world, params)
-    )
-    aim, t_mobs = look(world, agent, params)
+    # Each subsystem runs in a named scope, so profiles (benchmarks/sim_profile.py) can say where
+    # a tick's time goes.
+    with jax.named_scope("turning"):
+        agent = apply_settings(world.agent, command)
+        enemy_point = mobs_lib.centre(world.mobs)[0]
+        agent = apply_turning(
+            agent, command, params, enemy_point, world.mobs.alive[0], target_point(world, params)
+        )
+    with jax.named_scope("eye_ray"):
+        aim, t_mobs = look(world, agent, params)
     enemy_was_alive = world.mobs.alive[0] & (world.mobs.health[0] > 0)
 
-    mobs, agent, hit_mob, dealt = _melee(world, agent, t_mobs, params)
-    agent, mined = blocks.mine(agent, aim, ~hit_mob)
-    a_box = agent_box(agent)
-    m_box = mobs_lib.boxes(mobs)
-    place_index, placed = blocks.placement(
-        world.grid, agent, aim, command["place"] & ~mined, a_box, m_box, mobs.alive
-    )
-    inventory = agent.inventory.at[agent.selected].add(jnp.where(placed, -1, 0))
-    drop_item = const.DROP_ITEM[aim.block]
-    drop_at = unflat_index(world.grid, jnp.maximum(aim.cell, 0)).astype(jnp.float32) + 0.5
-    drops, inventory = blocks.spawn_drop(
-        world.drops, inventory, mined & (drop_item > 0), drop_item, drop_at
-    )
-    inventory, _ = craft(inventory, command["craft"])
-    agent = agent.replace(inventory=inventory)
-    write_index = jnp.where(mined, aim.cell, place_index)
-    write_value = jnp.where(mined, const.Block.AIR, agent.selected)
-    grid, columns = write_block(
-        world.grid, world.columns, write_index, write_value, (mined | placed) & ~world.mission_over
-    )
-    bp_match = params.blueprint_cells == write_index
-    blueprint_done = jnp.where(
-        bp_match & (mined | placed), params.blueprint_blocks == write_value, world.blueprint_done
-    )
-
-    agent = walk(columns, agent, command, params)
-    drops, agent = blocks.update_drops(columns, grid.shape[1], drops, agent)
-
-    mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
-    mobs, attacks = mobs_lib.act(columns, grid.shape[1], mobs, agent.pos, world.tick, params)
-    u = tick_uniform(world.key, world.tick, 4)  # = uniform(fold_in(key, tick), (4,))
-    noise = (u[:3] - 0.5) * 3.4641  # unit-variance spread (MC uses a gaussian)
-    arrows = world.arrows
-    for m in range(mobs.alive.shape[0]):
-        arrows = arrows_lib.spawn(
-            arrows, attacks.shoot[m], attacks.arrow_start[m], attacks.arrow_aim[m], noise, params
+    with jax.named_scope("melee"):
+        mobs, agent, hit_mob, dealt = _melee(world, agent, t_mobs, params)
+    with jax.named_scope("blocks"):
+        agent, mined = blocks.mine(agent, aim, ~hit_mob)
+        a_box = agent_box(agent)
+        m_box = mobs_lib.boxes(mobs)
+        place_index, placed = blocks.placement(
+            world.grid, agent, aim, command["place"] & ~mined, a_box, m_box, mobs.alive
         )
-    lo, hi = agent_box(agent)
-    arrows, arrow_hits, arrow_dirs = arrows_lib.fly(columns, grid.shape[1], arrows, lo, hi, params)
+        inventory = agent.inventory.at[agent.selected].add(jnp.where(placed, -1, 0))
+        drop_item = const.DROP_ITEM[aim.block]
+        drop_at = unflat_index(world.grid, jnp.maximum(aim.cell, 0)).astype(jnp.float32) + 0.5
+        drops, inventory = blocks.spawn_drop(
+            world.drops, inventory, mined & (drop_item > 0), drop_item, drop_at
+        )
+        inventory, _ = craft(inventory, command["craft"])
+        agent = agent.replace(inventory=inventory)
+        write_index = jnp.where(mined, aim.cell, place_index)
+        write_value = jnp.where(mined, const.Block.AIR, agent.selected)
+        grid, columns = write_block(
+            world.grid, world.columns, write_index, write_value,
+            (mined | placed) & ~world.mission_over,
+        )
+        bp_match = params.blueprint_cells == write_index
+        blueprint_done = jnp.where(
+            bp_match & (mined | placed), params.blueprint_blocks == write_value,
+            world.blueprint_done,
+        )
 
-    # Hits landing in one tick: under MC's invulnerability rule only the largest one counts.
-    arrow_damage = jnp.floor(
-        params.arrow_damage_min
-        + jnp.minimum(u[3], 0.999) * (params.arrow_damage_max - params.arrow_damage_min + 1.0)
-    )
-    away = agent.pos[None, :] - mobs.pos
-    amounts = jnp.concatenate(
-        [attacks.melee + attacks.explosion, jnp.where(arrow_hits, arrow_damage, 0.0)]
-    )
-    sources = jnp.concatenate(
-        [jnp.stack([away[:, 0], away[:, 2]], -1), arrow_dirs[:, jnp.asarray([0, 2])]]
-    )
-    worst = jnp.argmax(amounts)
-    agent, taken = _hurt_agent(agent, amounts[worst], sources[worst], params)
-    agent = agent.replace(hurt_time=jnp.maximum(agent.hurt_time - 1, 0))
+    with jax.named_scope("walk"):
+        agent = walk(columns, agent, command, params)
+    with jax.named_scope("drops"):
+        drops, agent = blocks.update_drops(columns, grid.shape[1], drops, agent)
 
-    enemy_killed = enemy_was_alive & (mobs.health[0] <= 0)
-    mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
-    agent_died = (world.agent.health > 0) & (agent.health <= 0)
-    tick = world.tick + 1
-    house_built = jnp.any(params.blueprint_cells >= 0) & jnp.all(blueprint_done)
-    over = (
-        (params.ends_on_enemy_death & ~mobs.alive[0])
-        | (agent.health <= 0)
-        | house_built
-        | (tick >= params.time_limit)
-    )
+    with jax.named_scope("mobs"):
+        mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
+        mobs, attacks = mobs_lib.act(columns, grid.shape[1], mobs, agent.pos, world.tick, params)
+    with jax.named_scope("arrows"):
+        u = tick_uniform(world.key, world.tick, 4)  # = uniform(fold_in(key, tick), (4,))
+        noise = (u[:3] - 0.5) * 3.4641  # unit-variance spread (MC uses a gaussian)
+        arrows = world.arrows
+        for m in range(mobs.alive.shape[0]):
+            arrows = arrows_lib.spawn(
+                arrows, attacks.shoot[m], attacks.arrow_start[m], attacks.arrow_aim[m], noise,
+                params,
+            )
+        lo, hi = agent_box(agent)
+        arrows, arrow_hits, arrow_dirs = arrows_lib.fly(
+            columns, grid.shape[1], arrows, lo, hi, params
+        )
+
+    with jax.named_scope("damage"):
+        # Hits landing in one tick: under MC's invulnerability rule only the largest one counts.
+        arrow_damage = jnp.floor(
+            params.arrow_damage_min
+            + jnp.minimum(u[3], 0.999) * (params.arrow_damage_max - params.arrow_damage_min + 1.0)
+        )
+        away = agent.pos[None, :] - mobs.pos
+        amounts = jnp.concatenate(
+            [attacks.melee + attacks.explosion, jnp.where(arrow_hits, arrow_damage, 0.0)]
+        )
+        sources = jnp.concatenate(
+            [jnp.stack([away[:, 0], away[:, 2]], -1), arrow_dirs[:, jnp.asarray([0, 2])]]
+        )
+        worst = jnp.argmax(amounts)
+        agent, taken = _hurt_agent(agent, amounts[worst], sources[worst], params)
+        agent = agent.replace(hurt_time=jnp.maximum(agent.hurt_time - 1, 0))
+
+    with jax.named_scope("mission"):
+        enemy_killed = enemy_was_alive & (mobs.health[0] <= 0)
+        mobs = mobs.replace(alive=mobs.alive & (mobs.health > 0))
+        agent_died = (world.agent.health > 0) & (agent.health <= 0)
+        tick = world.tick + 1
+        house_built = jnp.any(params.blueprint_cells >= 0) & jnp.all(blueprint_done)
+        over = (
+            (params.ends_on_enemy_death & ~mobs.alive[0])
+            | (agent.health <= 0)
+            | house_built
+            | (tick >= params.time_limit)
+        )
     events = Events(
         damage_dealt=dealt,
         damage_taken=taken,
@@ -217,8 +234,8 @@ def empty_events() -> Events:
 def step(world: World, command: Command, params: Params) -> World:
     """Advance one world by one tick under `command` (a frozen world only clears its events)."""
     new = _advance(world, command, params)
-    frozen = world.mission_over
-    old = world.replace(events=empty_events())
-    old = old.replace(grid=new.grid, columns=new.columns)  # their writes already skip frozen worlds
-    keep = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), old, new)
-    return keep
+    with jax.named_scope("freeze"):
+        frozen = world.mission_over
+        old = world.replace(events=empty_events())
+        old = old.replace(grid=new.grid, columns=new.columns)  # writes already skip frozen worlds
+        return jax.tree.map(lambda a, b: jnp.where(frozen, a, b), old, new)
