@@ -35,9 +35,10 @@ def cast(
     The cells a ray crosses do not depend on the blocks, so a `scan` walks them (arithmetic
     only) and one gather reads all `steps` cells: under `vmap` on XLA:CPU a gather costs about
     as much as fifty elementwise ops, and unrolling the walk doubles the step's compile time.
+    The walk emits only a cell code (flat index, or where it left the grid) and the crossing's
+    distance and axis; the hit cell and face follow from the axes crossed up to the hit.
     """
     X, Y, Z = grid.shape
-    limits = (X, Y, Z)
     cell = jnp.floor(origin).astype(jnp.int32)
     sign = jnp.where(direction >= 0, 1, -1).astype(jnp.int32)
     tiny = jnp.abs(direction) < 1e-9
@@ -54,27 +55,34 @@ def cast(
         t = jnp.minimum(jnp.minimum(t_max[0], t_max[1]), t_max[2])
         cell = tuple(jnp.where(takes[a], cell[a] + sign[a], cell[a]) for a in range(3))
         t_max = tuple(jnp.where(takes[a], t_max[a] + t_delta[a], t_max[a]) for a in range(3))
-        backward = jnp.where(take_x, sign[0], jnp.where(take_y, sign[1], sign[2])) < 0
-        face = jnp.where(take_x, 1, jnp.where(take_y, 3, 5)) + backward.astype(jnp.int32)
-        x, y, z = (jnp.clip(cell[a], 0, limits[a] - 1) for a in range(3))
-        inside = (x == cell[0]) & (y == cell[1]) & (z == cell[2])
-        outside = jnp.where(cell[1] >= Y, const.Block.AIR, const.Block.WALL)
-        return (cell, t_max), (jnp.stack(cell), t, face, (x * Y + y) * Z + z, inside, outside)
+        axis = jnp.where(take_x, 0, jnp.where(take_y, 1, 2))
+        inside = (
+            (cell[0] >= 0) & (cell[0] < X) & (cell[1] >= 0) & (cell[1] < Y)
+            & (cell[2] >= 0) & (cell[2] < Z)
+        )
+        code = jnp.where(  # flat index; -1 above the grid (air), -2 beside or below it (wall)
+            inside, (cell[0] * Y + cell[1]) * Z + cell[2], jnp.where(cell[1] >= Y, -1, -2)
+        )
+        return (cell, t_max), (code, t, axis)
 
     carry = (tuple(cell[a] for a in range(3)), tuple(t_max[a] for a in range(3)))
-    (_, t_max), visited = jax.lax.scan(walk, carry, None, length=steps)
-    cells, ts, faces, index, inside, outside = visited
-    values = fence(grid.reshape(-1)[fence(index)].astype(jnp.int32))
-    blocks = jnp.where(inside, values, outside)
+    (_, t_max), (codes, ts, axes) = jax.lax.scan(walk, carry, None, length=steps)
+    values = fence(grid.reshape(-1)[fence(jnp.maximum(codes, 0))].astype(jnp.int32))
+    outside = jnp.where(codes == -1, const.Block.AIR, const.Block.WALL)
+    blocks = jnp.where(codes >= 0, values, outside)
     candidate = (blocks != const.Block.AIR) & (ts <= max_distance)
     hit = jnp.any(candidate)
     first = jnp.argmax(candidate)
+    walked = jnp.arange(steps) <= first
+    moves = jnp.stack([jnp.sum((axes == a) & walked) for a in range(3)])
+    axis = axes[first]
+    face = 1 + 2 * axis + (sign[axis] < 0).astype(jnp.int32)  # constants.FACE_NORMALS order
     covered = jnp.minimum(jnp.minimum(t_max[0], t_max[1]), t_max[2])
     hit_t = jnp.where(hit, ts[first], jnp.inf)
     return RayHit(
         hit=hit,
-        cell=jnp.where(hit, cells[first], cell),
-        face=jnp.where(hit, faces[first], 0).astype(jnp.int32),
+        cell=jnp.where(hit, cell + sign * moves, cell),
+        face=jnp.where(hit, face, 0).astype(jnp.int32),
         block=jnp.where(hit, blocks[first], 0).astype(jnp.int32),
         distance=hit_t,
         covered=jnp.where(hit, hit_t, jnp.minimum(covered, _BIG)),
