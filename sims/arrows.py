@@ -15,6 +15,13 @@ from sims.state import Arrows, Params
 _SAMPLES = jnp.asarray([0.25, 0.5, 0.75, 1.0], jnp.float32)  # block checks along one tick's flight
 
 
+def arrows_in_flight(shoot_interval: int) -> int:
+    """Most arrows one skeleton can have in flight at once: it shoots every interval + 1 ticks
+    (`mobs.act` re-arms its cool-down to the interval), and an arrow lives ARROW_LIFETIME - 1
+    ticks after the one it was shot in. A pool this large per mob never loses a shot."""
+    return (const.ARROW_LIFETIME - 1) // (shoot_interval + 1) + 1
+
+
 def spawn(
     arrows: Arrows,
     do: jax.Array,

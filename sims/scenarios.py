@@ -10,9 +10,11 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sims import constants as const
 from sims import worldgen
+from sims.arrows import arrows_in_flight
 from sims.grid import block_at, solid_columns
 from sims.state import Agent, Aim, Arrows, Drops, Events, Mobs, Params, StaticParams, World
 from sims.step import look
@@ -86,6 +88,13 @@ def validate(static: StaticParams, params: Params) -> None:
     for field in ("n_mobs", "n_arrows", "n_drops", "n_mob_types"):
         if getattr(static, field) < 1:
             raise ScenarioError(f"{name}: pool size {field}={getattr(static, field)} must be >= 1")
+    interval = int(np.min(np.asarray(params.skeleton_shoot_interval)))
+    needed = static.n_mobs * arrows_in_flight(interval)
+    if static.n_arrows < needed:
+        raise ScenarioError(
+            f"{name}: pool size n_arrows={static.n_arrows} loses shots: {static.n_mobs} mob(s) "
+            f"shooting every {interval + 1} ticks keep up to {needed} arrows in flight"
+        )
     if static.n_mob_types > const.N_MOB_TYPES:
         raise ScenarioError(f"{name}: n_mob_types={static.n_mob_types} exceeds {const.N_MOB_TYPES}")
     for i, (x, y, z, b) in enumerate(static.blueprint):

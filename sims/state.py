@@ -190,7 +190,7 @@ class StaticParams:
     grid_shape: tuple[int, int, int] = (24, 8, 24)  # (X, Y, Z) blocks
     arena_size: int = 24  # side of the square play area, blocks
     n_mobs: int = 1
-    n_arrows: int = 4
+    n_arrows: int = 2  # arrows.arrows_in_flight(SKELETON_SHOOT_INTERVAL) per mob
     n_drops: int = 4
     n_mob_types: int = 1  # mob types in rotation (pool worlds cycle through them)
     n_obstacles: int = 0
