@@ -139,17 +139,36 @@ def look_vector(yaw_degrees: jax.Array, pitch_degrees: jax.Array) -> jax.Array:
     return jnp.stack([-jnp.sin(y) * cp, -jnp.sin(p), jnp.cos(y) * cp])
 
 
+def arctan2(y: jax.Array, x: jax.Array) -> jax.Array:
+    """`jnp.arctan2` to about 2 ulp in float32, in vectorizable arithmetic: XLA:CPU calls libm's
+    scalar atan2 (~30 ns a value, ~0.12 ms for a batch of 4096 worlds; this takes ~2 ns).
+    Cephes' atanf: reduce to |u| <= tan(pi/8), then an odd polynomial of degree 9."""
+    ax, ay = jnp.abs(x), jnp.abs(y)
+    big, small = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
+    t = jnp.where(big > 0, small / jnp.where(big > 0, big, 1.0), 0.0)  # in [0, 1]
+    reduced = t > 0.41421356237309503  # tan(pi/8)
+    u = jnp.where(reduced, (t - 1.0) / (t + 1.0), t)
+    z = u * u
+    poly = (((8.05374449538e-2 * z - 1.38776856032e-1) * z + 1.99777106478e-1) * z
+            - 3.33329491539e-1) * z * u + u
+    r = jnp.where(reduced, 0.7853981633974483 + poly, poly)
+    r = jnp.where(ay > ax, 1.5707963267948966 - r, r)
+    r = jnp.where(jnp.signbit(x), 3.141592653589793 - r, r)
+    return jnp.where(jnp.signbit(y), -r, r)
+
+
 def yaw_pitch_towards(src: jax.Array, dst: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Yaw and pitch (degrees) that look from point `src` to point `dst`."""
     d = dst - src
-    yaw = jnp.rad2deg(jnp.arctan2(-d[0], d[2]))
-    pitch = jnp.rad2deg(jnp.arctan2(-d[1], jnp.sqrt(d[0] ** 2 + d[2] ** 2) + 1e-9))
+    yaw = jnp.rad2deg(arctan2(-d[0], d[2]))
+    pitch = jnp.rad2deg(arctan2(-d[1], jnp.sqrt(d[0] ** 2 + d[2] ** 2) + 1e-9))
     return yaw, pitch
 
 
 def wrap_degrees(a: jax.Array) -> jax.Array:
-    """Angle wrapped into [-180, 180)."""
-    return (a + 180.0) % 360.0 - 180.0
+    """Angle wrapped into [-180, 180] (a floor, not `%`: XLA:CPU's float remainder is a libm
+    call)."""
+    return a - 360.0 * jnp.floor((a + 180.0) / 360.0)
 
 
 def vertical_motion(vy: jax.Array, gravity: jax.Array) -> jax.Array:

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
+from sims.physics import arctan2
 
 B = const.Block
 
@@ -47,7 +48,7 @@ def duel_positions(
     agent = jnp.floor(agent) + 0.5  # cell centres keep the pen and obstacles aligned
     enemy = jnp.floor(enemy) + 0.5
     diff = enemy - agent
-    yaw = jnp.rad2deg(jnp.arctan2(-diff[0], diff[1]))
+    yaw = jnp.rad2deg(arctan2(-diff[0], diff[1]))  # the one atan2 that observe uses too
     return agent, enemy, yaw
 
 

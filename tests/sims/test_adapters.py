@@ -98,7 +98,9 @@ def test_next_step_autoreset(env, short_params):
     np.testing.assert_array_equal(worlds.agent.forward, np.zeros(N))  # move forward was ignored
     assert not bool(np.any(worlds.mission_over))
     expected = jax.vmap(env.observe, in_axes=(0, None))(worlds, short_params)
-    np.testing.assert_allclose(obs, np.asarray(expected), rtol=1e-6)
+    # atol: the jitted step's fused arithmetic (XLA:CPU contracts a * b + c into FMAs) and this
+    # eager observe differ by an ulp, which a relative tolerance cannot absorb at 0
+    np.testing.assert_allclose(obs, np.asarray(expected), rtol=1e-6, atol=1e-6)
     _, _, term, trunc, _ = venv.step(np.full(N, 0))
     np.testing.assert_array_equal(venv.worlds.tick, np.ones(N))
 

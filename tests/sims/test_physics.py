@@ -1,4 +1,5 @@
-"""Movement: collision against a brute-force overlap check, walking speeds, jumping, pens."""
+"""Movement: collision against a brute-force overlap check, walking speeds, jumping, pens; the
+angle helpers against numpy."""
 
 import jax
 import jax.numpy as jnp
@@ -6,7 +7,7 @@ import numpy as np
 from _worlds import batched_reset, overlaps_solid, random_rollout, scenario
 
 import sims
-from sims import commands
+from sims import commands, physics
 from sims import constants as const
 from sims.grid import solid_columns
 from sims.physics import move_box
@@ -145,3 +146,27 @@ def test_pen_rim_needs_a_jump():
     cmd = commands.make(forward=1, jump=True)
     jumped, _ = _run(world, params, cmd, 30)
     assert float(jumped.agent.pos[2]) - start[2] > 2.5  # over the rim
+
+
+def test_arctan2_matches_numpy_to_a_few_ulp_with_its_signs():
+    rng = np.random.default_rng(0)
+    y = np.concatenate([rng.normal(size=20000), rng.uniform(-1e3, 1e3, 20000)]).astype(np.float32)
+    x = np.concatenate([rng.normal(size=20000), rng.uniform(-1e3, 1e3, 20000)]).astype(np.float32)
+    x[:500], y[500:1000], y[1000:1500] = 0.0, 0.0, x[1000:1500]  # on the axes and diagonals
+    special = np.asarray([[0, 0], [-0.0, 0], [0, -1], [-0.0, -1], [1, 0], [-1, 0], [1e-30, -1e-30]],
+                         np.float32)
+    y, x = np.concatenate([y, special[:, 0]]), np.concatenate([x, special[:, 1]])
+    got = np.asarray(jax.jit(physics.arctan2)(y, x)).astype(np.float64)
+    want = np.arctan2(y.astype(np.float64), x.astype(np.float64))
+    ulp = np.spacing(np.abs(want).astype(np.float32)).astype(np.float64)
+    assert np.max(np.abs(got - want) / np.maximum(ulp, 1e-45)) <= 4
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(np.arctan2(y, x)))
+
+
+def test_wrap_degrees_matches_the_modulo_definition():
+    a = np.linspace(-900, 900, 20001).astype(np.float32)
+    got = np.asarray(physics.wrap_degrees(jnp.asarray(a)))
+    want = (a.astype(np.float64) + 180.0) % 360.0 - 180.0
+    assert got.min() >= -180.0 and got.max() <= 180.0
+    near_edge = np.abs(np.abs(want) - 180.0) < 1e-3  # where -180 and 180 are the same angle
+    np.testing.assert_allclose(got[~near_edge], want[~near_edge], atol=1e-4)
