@@ -31,6 +31,7 @@ def spawn(
     params: Params,
 ) -> Arrows:
     """Put one arrow in the first free slot where `do`; aim is perturbed by MC's gaussian spread."""
+    do = fence(do)  # once per world: else the mobs' chain behind it re-runs per slot and axis
     direction = aim / jnp.maximum(length(aim), 1e-6)
     direction = direction + noise * const.ARROW_SPREAD * params.arrow_inaccuracy
     vel = direction * params.arrow_speed

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from sims import constants as const
+from sims.fusion import fence
 from sims.grid import block_at, flat_index, in_bounds, solid_in_columns, unflat_index
 from sims.lookup import take
 from sims.state import Agent, Aim, Drops
@@ -62,6 +63,7 @@ def spawn_drop(
 ) -> tuple[Drops, jax.Array]:
     """Drop `item` at point `where` into the first free slot; when every slot is full the item goes
     straight into the inventory, so a mined block always becomes exactly one item."""
+    do = fence(do)  # once per world: else the mining chain behind it re-runs per slot and axis
     free = ~drops.alive
     slot = jnp.argmax(free)
     has_room = free[slot]
