@@ -2,9 +2,9 @@
 
 Protocol: each measurement runs T steps of a batch of worlds as one jitted `lax.scan` of
 `vmap(step)`; the commands (sims) or actions (Craftax) are drawn inside the scan from one key
-per step, the same way for every scenario. `skeleton_arena_tree` ticks the Figure 13 tree
-(`jaxbt.examples.figure13`, compiled with `jaxbt.compile`) on each world's observation and steps
-the world with its command (observe + tick + step). Craftax-Classic (symbolic observations) is
+per step, the same way for every scenario. `<arena>_tree` (the three arenas) ticks the Figure 13
+tree (`jaxbt.examples.figure13`, compiled with `jaxbt.compile`) on each world's observation and
+steps the world with its command (observe + tick + step). Craftax-Classic (symbolic observations) is
 stepped through its inner `step_env`, without the per-step auto-reset that regenerates a world
 for every env on every step (its faster mode), with uniform random actions.
 
@@ -55,65 +55,52 @@ SCENARIOS = ("skeleton_arena", "obstacle_arena", "mob_rotation", "house_building
 BATCHES = (256, 1024, 4096, 16384)
 REPORT_BATCH = 4096
 GENERATED = 256  # worlds generated per scenario; larger batches tile them
-TARGETS = {"skeleton_arena_tree": 1_000_000, "obstacle_arena": 1_000_000,
-           "mob_rotation": 1_000_000, "skeleton_arena": 1_000_000, "house_building": 500_000}
+TREE_SCENARIOS = ("skeleton_arena", "obstacle_arena", "mob_rotation")  # Figure 13 drives these
+TARGETS = {"skeleton_arena_tree": 1_000_000, "obstacle_arena_tree": 1_000_000,
+           "mob_rotation_tree": 1_000_000, "house_building": 500_000}
+"""The issue's targets at 4096 worlds: the arenas with the tree driving, house_building with
+random commands (every rate is also held against >= 10x Craftax-Classic)."""
 
 
-FLOOR_NOTES = """### Where a step's time goes, and the floor (session 4)
+FLOOR_NOTES = """### Where a step's time goes (session 5)
 
-CPU time per step at 4096 worlds, 20 scanned steps of random commands, median of 5 (the 'step
-(whole)' and 'step + observe' nets of `benchmarks/sim_profile.py`), session-4 start and final
-checkouts timed back to back at load 3-5 (a training run beside them); process CPU time:
+Process CPU time per step at 4096 worlds, 20 scanned steps of random commands, median of 5
+(`python benchmarks/sim_profile.py`, quiet machine): the whole step 8.48 ms at the session's
+start -> 6.78 ms; step + observe 12.20 -> 10.34 ms. The `skeleton_arena_tree` run (observe +
+Figure 13 tick + step, 10 steps per call) 8.1-8.3 -> 5.9-6.5 ms CPU and 4.4-4.5 -> 3.6-3.9 ms
+wall: 910-920k -> 1.05-1.14M world-steps/s in interleaved A/B rounds of one process.
 
-| | step before | step after | step + observe before | after |
-|---|---|---|---|---|
-| skeleton_arena | 9.71 ms | 7.50 ms | 13.93 ms | 10.89 ms |
-| obstacle_arena | 9.90 ms | 7.76 ms | 13.78 ms | 11.53 ms |
-| mob_rotation | 9.57 ms | 7.57 ms | 13.85 ms | 10.81 ms |
-| house_building | 9.96 ms | 8.17 ms | 15.82 ms | 12.29 ms |
+What changed, each measured that way and each with its test: the arrow pool holds the 2 arrows
+one skeleton can have in flight (`sims.arrows.arrows_in_flight`: it shoots every interval + 1
+ticks and an arrow lives 59; the pool was 4, and `make_scenario` now refuses a pool that would
+lose shots): -0.7 ms CPU. The eye ray's walk emits one cell code, the distance and the axis
+crossed (three loop outputs instead of six; hit cell and face follow from the axes crossed;
+same results bit for bit): -0.3 to -0.5 ms. `sims.physics.arctan2`, a float32 polynomial
+(~2 ulp), instead of XLA:CPU's atan2, a scalar libm call of ~30 ns a value (0.12 ms per batch
+of 4096; the turning toward the enemy takes four): the turning kernels 214 -> 58 us. A fence on
+the spawn decision of a drop and of an arrow, which XLA re-ran (the mining and the mobs' chains)
+for each slot and axis of the pool's select: -0.3 ms.
 
-Observe + Figure 13 tick + step (the `skeleton_arena_tree` run, 10 steps per call, median of 7):
-8.8-9.3 ms CPU per step before, 7.1-7.3 ms after (4.6 ms of wall time, ~880k world-steps/s, when
-both cores were free, one change earlier). Kernels per step hardly moved (the scan body 246 ->
-237: 197 fusions and 39 copies, plus the eye ray's scan of 17 kernels x 10 cells): the number of
-kernels is not what bounds a step. A per-kernel trace (`jax.profiler` on CPU) shows the time in
-a few loop fusions: XLA:CPU fuses a producer chain into every consumer and re-runs it for each
-output element, and a fusion that holds a gather runs scalar code. The arrows' 4 x 4 column-mask
-gather re-ran the per-tick Threefry hash and the arrow spawn for each of its 16 elements (0.81
-ms of one step).
+Where the rest goes, from a kernel trace grouped by `jax.named_scope` (every subsystem of
+`sims.step` has one; summed kernel time 5.7 ms a tick, ~940 kernels, on 2 threads): the eye ray
+~1.2 ms (its 10-cell walk is a loop of ~13 kernels a cell; the gather of its 10 cells from the
+19 MB batch of grids, fused with the transposes of the loop's [10, 4096] outputs, 0.34 ms),
+arrows 0.8, mobs 0.6, the freeze of finished worlds (a select per leaf, fused with the last
+producers) 0.6, agent motion 0.45, drops 0.4, mining and placing 0.4, copies between loop
+iterations 0.4. What did not help (measured, reverted): the ray with the first hit carried
+through the loop and one gather per cell (0.83 -> 1.65 ms alone), the walk unrolled or
+`unroll=2`, the ray batch-explicit ([10, B] orientation behind `custom_vmap`: bit-identical, no
+gain in the tree run), the worlds with the batch axis last (4x slower: the gathers), fences on
+the mined / placed / hit decisions and on the agent's position, unrolled min/max in the slab
+tests, the drops' update without its scatter. From session 4: XLA flags against XNNPACK or
+YNNPACK fusions, select chains for table reads, and cache-resident masks for the ray (the
+gathers are bound by XLA:CPU's scalar gather code, not by cache misses).
 
-What helped: `sims.fusion.fence`, a no-op integer reduce that XLA keeps as a fusion boundary,
-around gathers (indices and gathered values), on the per-tick noise and on the arrows spawned
-this tick (that gather 0.81 -> 0.29 ms); short norms as a fenced sum of squares
-(`sims.physics.length`) instead of `jnp.linalg.norm`, whose reduce XLA hands to YNNPACK at
-~0.1-0.4 ms a call (-0.7 ms a step); box collision's solid test written out over the 3 x 3
-column window with one fence instead of four small any-reduces per sweep (agent motion 1.28 ->
-0.84 ms, mobs 1.20 -> 0.85 ms); a mob's step-up test reading the column masks instead of a grid
-cell (a cache miss per world in the 19 MB batch of grids; -0.2 to -0.5 ms). Outputs unchanged
-bit for bit (the ray against the old one on 20,000 rays; the whole suite of tests/sims). What
-did not: the eye ray in closed form (each axis's boundary times, the walk's order by counting
-earlier crossings: the 3 x 10 x 3 x 10 comparison is a scalar reduce loop, 6.6 ms fenced, no
-gain unfenced), the walk unrolled (0.95 -> 1.14 ms; fenced per cell 2.0 ms), a select chain for
-the first hit, select chains for small table reads (+0.3 ms), unrolled min/max in the slab tests
-(no change), unfenced sums of squares for norms (+4.5 ms: the hash then fused into the arrow
-gather again), XLA flags turning XNNPACK or YNNPACK fusions off (no gain; without YNNPACK one
-reduce took 3.9 ms). The ray is cast once per tick (`observe` reads `World.aim`). Nor did the
-ray finding its hit in cache-resident filled-column masks (a second `World` mask of the non-air
-cells, kept by `write_block`) and reading the grid at the one hit cell (bit-identical on 20,000
-rays): the ray 1.54-1.56 -> 1.42-1.47 ms CPU, the step 8.33-8.57 -> 8.48-8.53 ms (its upkeep),
-the tree run 905-944k -> 890-903k world-steps/s (A/B, one window); in isolation the walk plus a
-10-cell gather costs the same from the grid as from the masks (0.56 vs 0.55 ms): the gathers are
-bound by their scalar code, not by the grids missing the cache.
-
-The floor. At 4096 worlds a step is now ~1.8 us of CPU per world; its largest kernels are the
-gathers, ~10-20 ns per gathered element in scalar code (the eye ray's 10 grid cells ~0.45 ms
-from the 19 MB batch of grids, the arrows' 16 mask reads ~0.3 ms, the collision windows), the
-ray's 10-cell scan (~0.5 ms, 170 small kernels) and ~2 ms of small per-world kernels of the glue
-(melee, placement, drops, damage, bookkeeping). 1,000,000 world-steps/s at 4096 worlds needs
-observe + tick + step in 4.1 ms of wall time: at 7.1-7.3 ms of CPU (8.4-8.7 ms when XLA runs it
-on both cores) that takes a 2-core gain of 1.75x or more over the loaded CPU time, against the
-~1.5-1.8x measured (4.6-4.7 ms wall when both cores were free); splitting the batch over two
-devices did not gain (`sim_2dev` below)."""
+Two cores, two ways: XLA's own threads split each kernel of one device (above: ~6 ms of CPU for
+~3.8 ms of wall time a tick, the rest is the thread pool's hand-offs), while `--devices 2` (the
+section below) steps half the batch on each of two single-threaded devices, one per core:
+1.56-1.63M world-steps/s with the tree, ~1.5x more on a quiet machine (session 4 measured it
+slower, at load 1.5-2.8 beside other work)."""
 
 
 def random_commands(key: jax.Array, n: int) -> commands.Command:
@@ -383,7 +370,7 @@ def main() -> None:
                 lambda m, worlds=worlds, params=params: (sims_random_run(params, m, steps),
                                                           tile(worlds, m)), n)
             record(scenario, n, rate(run, batch, n, steps, repeats))
-            if scenario == "skeleton_arena":
+            if scenario in TREE_SCENARIOS:
                 def tree_run(m, worlds=worlds, params=params):
                     batch = tile(worlds, m)
                     run, tstate = sims_tree_run(params, m, steps, batch)
@@ -392,10 +379,10 @@ def main() -> None:
                 try:
                     run, carry = on_devices(tree_run, n)
                 except ImportError as err:  # jaxbt's examples or compiler not there yet
-                    notes.append(f"skeleton_arena_tree skipped: {err}")
+                    notes.append(f"{scenario}_tree skipped: {err}")
                     continue
-                record("skeleton_arena_tree", n, rate(run, carry, n, steps, repeats))
-                bytes_per_world["skeleton_arena_tree"] = state_bytes(carry)
+                record(f"{scenario}_tree", n, rate(run, carry, n, steps, repeats))
+                bytes_per_world[f"{scenario}_tree"] = state_bytes(carry)
         del worlds
 
     if not args.no_craftax:
@@ -407,7 +394,7 @@ def main() -> None:
         except ImportError as err:
             notes.append(f"craftax_classic skipped (pip install craftax): {err}")
 
-    names = [*SCENARIOS[:1], "skeleton_arena_tree", *SCENARIOS[1:], "craftax_classic"]
+    names = [k for sc in SCENARIOS for k in (sc, f"{sc}_tree")] + ["craftax_classic"]
     names = [k for k in names if k in rates]
     peer = rates.get("craftax_classic", {})
     title = "## sims: world-steps per second" + (
@@ -415,7 +402,7 @@ def main() -> None:
     lines = [title, "",
              f"{steps} steps per timed call, median of {repeats}; random commands (sims) and "
              "random actions (Craftax-Classic, symbolic, inner step without auto-reset). "
-             "`skeleton_arena_tree` = observe + Figure 13 tick + step.", "",
+             "`*_tree` = observe + Figure 13 tick + step in that arena.", "",
              "| | " + " | ".join(f"{n} worlds" for n in batches) + " | bytes/world |",
              "|---|" + "---|" * (len(batches) + 1)]
     for k in names:
