@@ -40,6 +40,10 @@ def _devices_from_argv(argv: list[str]) -> int:
 
 
 DEVICES = _devices_from_argv(sys.argv)
+# The tests' persistent compilation cache: compiles are not timed, but a warm cache keeps
+# `--quick` under a minute.
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "jax"))
 if DEVICES > 1:  # N single-threaded CPU devices, one shard of the batch each
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen="
                                f"false --xla_force_host_platform_device_count={DEVICES}").strip()
