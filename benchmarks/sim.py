@@ -151,8 +151,8 @@ def state_bytes(tree: Any) -> int:
 
 
 # ----------------------------------------------------------------------------- sims
-def sims_worlds(scenario: str, n: int, **overrides: Any) -> tuple[Any, Any]:
-    params, static = sims.make_scenario(scenario, **overrides)
+def sims_worlds(scenario: str, n: int) -> tuple[Any, Any]:
+    params, static = sims.make_scenario(scenario)
     key = jax.random.key(0)
     pool = jax.jit(lambda k: sims.make_pool(k, params, static, GENERATED))(key)
     worlds = tile(pool, n)

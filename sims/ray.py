@@ -8,7 +8,6 @@ from flax import struct
 
 from sims import constants as const
 from sims.fusion import fence
-from sims.grid import flat_index, in_bounds
 from sims.physics import length
 
 _BIG = 1e9
@@ -20,6 +19,7 @@ class RayHit:
 
     hit: jax.Array  # bool ()
     cell: jax.Array  # i32 (3,)
+    index: jax.Array  # i32 () the hit cell's flat index, -1 when none or outside the grid
     face: jax.Array  # i32 () 1..6 (constants.FACE_NORMALS), 0 none
     block: jax.Array  # i32 ()
     distance: jax.Array  # f32 () inf when none
@@ -82,6 +82,7 @@ def cast(
     return RayHit(
         hit=hit,
         cell=jnp.where(hit, cell + sign * moves, cell),
+        index=jnp.where(hit & (codes[first] >= 0), codes[first], -1),
         face=jnp.where(hit, face, 0).astype(jnp.int32),
         block=jnp.where(hit, blocks[first], 0).astype(jnp.int32),
         distance=hit_t,
@@ -108,9 +109,3 @@ def segment_box(start: jax.Array, delta: jax.Array, lo: jax.Array, hi: jax.Array
     span = length(delta)
     t = ray_box(start, delta / jnp.maximum(span, 1e-9), lo, hi)
     return jnp.where(t <= span, t / jnp.maximum(span, 1e-9), jnp.inf)
-
-
-def flat_cell(grid: jax.Array, hit: RayHit) -> jax.Array:
-    """Flat index of the hit cell, -1 when nothing was hit or it lies outside the grid."""
-    ok = hit.hit & in_bounds(grid, hit.cell)
-    return jnp.where(ok, flat_index(grid, hit.cell), -1)

@@ -21,7 +21,7 @@ from sims.crafting import craft
 from sims.grid import unflat_index, write_block
 from sims.noise import tick_uniform
 from sims.physics import look_vector
-from sims.ray import cast, flat_cell, ray_box
+from sims.ray import cast, ray_box
 from sims.state import Agent, Aim, Events, Params, World
 
 
@@ -51,7 +51,7 @@ def look(world: World, agent: Agent, params: Params) -> tuple[Aim, jax.Array]:
     t_mobs = jnp.where(world.mobs.alive, t_mobs, jnp.inf)
     seen = (t_mobs < hit.distance) & (t_mobs <= hit.covered)
     aim = Aim(
-        cell=flat_cell(world.grid, hit),
+        cell=hit.index,
         face=hit.face,
         block=hit.block,
         block_distance=hit.distance,
