@@ -14,11 +14,11 @@ import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the repo's train/, not train.py
-from train import experiments as ex
-from train import experiments_exp23 as e23
-from train import thesis_trees2 as t2
-from train.policies import import_policy
-from train.tree_train import make_tree_trainer
+from train.thesis import exp1 as ex
+from train.thesis import exp23 as e23
+from train.thesis import exp23_trees as t2
+from train.nodes.policies import import_policy
+from train.nodes.trainer import make_tree_trainer
 
 
 def main() -> None:

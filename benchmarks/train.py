@@ -126,7 +126,7 @@ ZOO_PPO_LR, ZOO_PPO_CLIP = 1e-3, 0.2
 
 def ours_ppo_same(steps: int, d: dict = SB3_PPO_DEFAULTS):
     """Our PPOConfig at SB3-style settings `d` with 8 environments."""
-    from train.ppo import PPOConfig
+    from train.algos.ppo import PPOConfig
 
     rollout = 8 * d["n_steps"]
     return PPOConfig(
@@ -152,7 +152,7 @@ def ours_ppo_same(steps: int, d: dict = SB3_PPO_DEFAULTS):
 
 
 def ours_dqn_same(steps: int):
-    from train.dqn import DQNConfig
+    from train.algos.dqn import DQNConfig
 
     z = ZOO_DQN
     return DQNConfig(
@@ -228,7 +228,7 @@ def cpu_peak_gflops() -> tuple[float, str]:
 
 # ---------------------------------------------------------------------------- ours
 def cartpole():
-    from train.envs import make_gymnax
+    from train.envs.gymnax import make_gymnax
 
     return make_gymnax("CartPole-v1")
 
@@ -301,9 +301,10 @@ def profile_ours(quick: bool) -> dict[str, Any]:
     import jax
     import jax.numpy as jnp
 
-    from train import dqn, ppo
-    from train.envs import ActionSpec
-    from train.types import Transition
+    from train.algos import dqn
+    from train.algos import ppo
+    from train.core import ActionSpec
+    from train.core import Transition
 
     env, params = cartpole()
     spec = ActionSpec.from_space(env.action_space(params))
@@ -444,7 +445,7 @@ def compile_breakdown() -> dict[str, float]:
     import jax
     import jax.numpy as jnp
 
-    from train import ppo
+    from train.algos import ppo
 
     env, params = cartpole()
     config = ppo.PPOConfig.cartpole()
@@ -856,7 +857,8 @@ def main() -> None:
     except ImportError:
         pass
 
-    from train import dqn, ppo
+    from train.algos import dqn
+    from train.algos import ppo
 
     notes: list[str] = []
     libs = []

@@ -1,16 +1,16 @@
 """Training the "DQN 5 obs" Fight node through the compiled tree, beside Stable-Baselines3.
 
-jaxbt: the node trained where it sits (`train.tree_train`), 1024 and 4096 worlds at once, the
+jaxbt: the node trained where it sits (`train.nodes.trainer`), 1024 and 4096 worlds at once, the
 whole update (tree tick -> simulator step -> reward, then DQN) jitted, with the wall-time-fast
-DQN settings (`train.experiments.dqn_fast_algorithm`; `--settings exp1` for Experiment 1's).
+DQN settings (`train.thesis.exp1.dqn_fast_algorithm`; `--settings exp1` for Experiment 1's).
 SB3: its DQN with its own defaults on one world, through a gymnasium Env that runs the same
 compiled tree with the node's choice as the action (the thesis's setup: Stable-Baselines
 driving the tree in Malmö, minus Minecraft). Both train in Experiment 1's arena
-(`train.experiments.exp1_worlds`), `--seeds` runs each (one at 4096 worlds).
+(`train.thesis.exp1.exp1_worlds`), `--seeds` runs each (one at 4096 worlds).
 
 Reported: environment steps (world ticks) per second of training, compilation excluded; and the
 median over seeds of the training wall time until the node's evaluation over 50 missions
-(softmax of its Q-values at `train.experiments.EXP1_TEMPERATURE`, as Experiment 1's rows are
+(softmax of its Q-values at `train.thesis.exp1.EXP1_TEMPERATURE`, as Experiment 1's rows are
 evaluated) first beats Manual's (Figure 13's) mean reward, evaluation time excluded, null when
 most runs never do within the budget. Each run stops at its first beat; SB3 trains for
 `SB3_STEPS` steps (the thesis's length) or at least 20x jaxbt's time to beat Manual, whichever
@@ -54,7 +54,7 @@ def log(message: str) -> None:
 
 
 def manual_mean(worlds: Any, key: Any) -> float:
-    from train import experiments as ex
+    from train.thesis import exp1 as ex
 
     result = ex.evaluate_fixed(ex.configuration("Manual"), worlds, EVAL_EPISODES, key)
     return float(result.reward.mean())
@@ -63,7 +63,7 @@ def manual_mean(worlds: Any, key: Any) -> float:
 def mlp_policy():
     """Softmax sampling over a plain ReLU MLP's Q-values: `params` = ([(W, b), ...],
     temperature) (SB3's q_net, in reward units; the rule jaxbt's DQN rows are evaluated by,
-    `train.experiments.evaluation_params` at `EXP1_TEMPERATURE`, so both sides are judged
+    `train.thesis.exp1.evaluation_params` at `EXP1_TEMPERATURE`, so both sides are judged
     alike)."""
     import jax
     import jax.numpy as jnp
@@ -91,8 +91,8 @@ def make_tree_gym_env(worlds: Any):
     import jax.numpy as jnp
 
     from jaxbt import action_space, flatten_observation, observation_space
-    from train import thesis_trees as tt
-    from train.rewards import fight_reward
+    from train.thesis import exp1_trees as tt
+    from train.nodes.rewards import fight_reward
 
     tree_desc = tt.learning_tree("5 obs", "9 actions")
     node = tree_desc.children[1]
@@ -110,7 +110,7 @@ def make_tree_gym_env(worlds: Any):
     @jax.jit
     def step(key, world, obs, state, action):
         out = tree.tick({tt.FIGHT_NODE: jnp.asarray(action, jnp.int32)}, state, obs, key)
-        next_obs, world, term, trunc = worlds.step(key, world, out.command)
+        next_obs, world, _, term, trunc, _ = worlds.step(key, world, out.command)
         reward = fight_reward(obs, next_obs, None)
         return node_obs(next_obs), next_obs, world, out.state, reward, term, trunc
 
@@ -155,10 +155,10 @@ def run_sb3(worlds: Any, budget_s: float, check_every: int, manual: float,
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from train import experiments as ex
-    from train import thesis_trees as tt
-    from train.evaluate import make_evaluator
-    from train.rewards import fight_reward
+    from train.thesis import exp1 as ex
+    from train.thesis import exp1_trees as tt
+    from train.nodes.evaluate import make_evaluator
+    from train.nodes.rewards import fight_reward
 
     torch.set_num_threads(1)
     env = make_tree_gym_env(worlds)
@@ -235,17 +235,17 @@ def pooled(runs: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
 def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, manual: float,
               seeds: list[int], settings: str, replay_ratio: int | None = None
               ) -> dict[str, Any]:
-    """The tree-trained node (`settings`: "fast", `train.experiments.dqn_fast_algorithm`, one
+    """The tree-trained node (`settings`: "fast", `train.thesis.exp1.dqn_fast_algorithm`, one
     update per jitted call; or "exp1", Experiment 1's, 8 updates per call), compiled once and
     run once per seed, evaluated after every call. A run stops at its first evaluation that
     beats Manual once `min_calls` calls have run (enough for a steps/s figure), or at
     `total_steps`."""
     import jax
 
-    from train import experiments as ex
-    from train.evaluate import make_evaluator
-    from train.rewards import fight_reward
-    from train.thesis_trees import FIGHT_NODE
+    from train.thesis import exp1 as ex
+    from train.nodes.evaluate import make_evaluator
+    from train.nodes.rewards import fight_reward
+    from train.thesis.exp1_trees import FIGHT_NODE
 
     per_call_updates = 1 if settings == "fast" else 8
     budget = ex.replace_budget("full", total_steps=total_steps, num_worlds=num_worlds,
@@ -332,7 +332,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3,
                         help="runs per side at 1024 worlds and for SB3 (median time to beat)")
     parser.add_argument("--settings", choices=("fast", "exp1"), default="fast",
-                        help="the node's DQN: train.experiments.dqn_fast_algorithm (default) "
+                        help="the node's DQN: train.thesis.exp1.dqn_fast_algorithm (default) "
                              "or Experiment 1's dqn_algorithm")
     parser.add_argument("--replay-ratio", type=int, default=None,
                         help="the node's sampled transitions per collected one (default: the "
@@ -342,7 +342,7 @@ def main() -> None:
 
     import jax
 
-    from train import experiments as ex
+    from train.thesis import exp1 as ex
 
     worlds = ex.exp1_worlds()
     seeds = list(range(args.seed, args.seed + max(args.seeds, 1)))
@@ -399,15 +399,15 @@ def main() -> None:
                         f"{run['train_s']:.1f} | {run['steps'] / run['train_s']:,.0f} | "
                         f"{_seconds(run['seconds_to_beat_manual'])} | {run['best_eval']:.1f} |")
         ratio_used = ours[1024]["replay_ratio"]
-        settings_text = ("`train.experiments.dqn_fast_algorithm` (plain DQN on the unscaled "
+        settings_text = ("`train.thesis.exp1.dqn_fast_algorithm` (plain DQN on the unscaled "
                          "reward, lr 1e-3, batches of 512, one update of 8 ticks per jitted "
-                         "call)" if fast else "Experiment 1's `train.experiments.dqn_algorithm` "
+                         "call)" if fast else "Experiment 1's `train.thesis.exp1.dqn_algorithm` "
                          "(8 updates of 8 ticks per jitted call)")
         md = ("## Training the DQN 5 obs node through the tree (`benchmarks/train_tree.py`)\n\n"
               f"Manual (Figure 13) mean reward over {EVAL_EPISODES} missions: {manual:.1f}. "
               f"The node trains with {settings_text}, at replay ratio {ratio_used:g}. "
               "Each run is evaluated (50 missions, softmax of Q at "
-              "`train.experiments.EXP1_TEMPERATURE`, Experiment 1's rule) after every "
+              "`train.thesis.exp1.EXP1_TEMPERATURE`, Experiment 1's rule) after every "
               f"jitted call (SB3, `learn({SB3_STEPS:,})` as the thesis trained: every {sb3_check} "
               "steps, by a callback) and stops at its first evaluation "
               "above Manual's mean. A side's time to beat Manual is the median over its seeds "

@@ -23,7 +23,7 @@ DEMO_CONFIGS = ("DQN 5 obs", "Manual", "Random")
 
 
 def _budget(args: argparse.Namespace, default: str) -> Any:
-    from train import experiments as ex
+    from train.thesis import exp1 as ex
 
     name = "quick" if getattr(args, "quick", False) else (args.budget or default)
     changes = {}
@@ -48,7 +48,7 @@ def _command_line(argv: Sequence[str] | None) -> str:
 
 
 def _print_table(rows: list[dict[str, Any]]) -> None:
-    from train.experiment_report import table_markdown
+    from train.thesis.report import table_markdown
 
     print(table_markdown(rows))
 
@@ -59,7 +59,7 @@ def _print_table(rows: list[dict[str, Any]]) -> None:
 def cmd_demo(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if args.tree_only:
         return demo_tree_only(args)
-    from train import experiments as ex
+    from train.thesis import exp1 as ex
 
     budget = _budget(args, "demo")
     out = Path(args.out)
@@ -133,7 +133,7 @@ def demo_tree_only(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
-    from train import experiments as ex
+    from train.thesis import exp1 as ex
 
     config = ex.configuration(args.configuration)
     if not config.learned:
@@ -150,7 +150,7 @@ def cmd_train(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
 
 def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
-    from train import experiments as ex
+    from train.thesis import exp1 as ex
 
     if args.name in ("exp2", "exp3"):
         return cmd_experiment23(args, argv)
@@ -172,8 +172,8 @@ def _write_benchmarks_section(name: str, out: Path, rows: list[dict[str, Any]]) 
     """Put the table and its comparison with the thesis into BENCHMARKS.md (section `name`)."""
     import importlib.util
 
-    from train import experiments as ex
-    from train.experiment_report import ordering_markdown, table_markdown
+    from train.thesis import exp1 as ex
+    from train.thesis.report import ordering_markdown, table_markdown
 
     path = Path(__file__).resolve().parent.parent / "benchmarks" / "_report.py"
     spec = importlib.util.spec_from_file_location("_report", path)
@@ -189,8 +189,8 @@ def _write_benchmarks_section(name: str, out: Path, rows: list[dict[str, Any]]) 
 
 
 def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
-    """Experiments 2 and 3 (`train.experiments_exp23`)."""
-    from train import experiments_exp23 as ex23
+    """Experiments 2 and 3 (`train.thesis.exp23`)."""
+    from train.thesis import exp23 as ex23
 
     budget = _budget(args, "full")
     out = Path(args.out) if args.out else Path("results") / args.name
@@ -216,7 +216,7 @@ def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> in
 def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import jax
 
-    from train import experiments as ex
+    from train.thesis import exp1 as ex
 
     del argv
     fixed = [n for n, on in (("Manual", args.manual), ("Random", args.random),
@@ -319,7 +319,7 @@ def _positive(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `jaxbt` script."""
-    from train.experiments import ExperimentError
+    from train.thesis.exp1 import ExperimentError
 
     args = build_parser().parse_args(argv)
     try:

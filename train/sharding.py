@@ -15,7 +15,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from train.types import Trainer, TrainerState
+from train.algos.trainer import Trainer, TrainerState
 
 ENV_AXIS = "envs"
 

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 
 import sims
-from train.tree_env import FunctionalWorlds
+from train.envs.worlds import FunctionalWorlds
 
 END_PROB = 0.1
 

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from train.buffers import buffer_add, buffer_init, buffer_sample
+from train.algos.buffers import buffer_add, buffer_init, buffer_sample
 
 
 def _item(v):

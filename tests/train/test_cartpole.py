@@ -6,8 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train import dqn, ppo
-from train.envs import make_gymnax
+from train.algos import dqn
+from train.algos import ppo
+from train.envs.gymnax import make_gymnax
 
 ENV, ENV_PARAMS = make_gymnax("CartPole-v1")
 SOLVED = 475.0

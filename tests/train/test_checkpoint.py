@@ -15,7 +15,7 @@ import optax
 import pytest
 from flax import struct
 
-from train import checkpoint as ck
+from train.io import checkpoint as ck
 
 
 @struct.dataclass

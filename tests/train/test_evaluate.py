@@ -10,10 +10,10 @@ import pytest
 
 from jaxbt import SUCCESS, Action, Fallback, Sequence, act, compile
 from jaxbt.reference import reference
-from train import tree_probes as tp
-from train.evaluate import EvalResult, evaluate_tree
-from train.rewards import NodeTrace
-from train.tree_env import FunctionalWorlds
+from train.nodes import probes as tp
+from train.nodes.evaluate import EvalResult, evaluate_tree
+from train.nodes.rewards import NodeTrace
+from train.envs.worlds import FunctionalWorlds
 
 
 def manual_tree():
@@ -55,7 +55,7 @@ def python_loop(tree, env, reward_fn, n, key, limit):
         tree_state, total, t = tree.init(), 0.0, 0
         while True:
             out = ref.tick(None, tree_state, obs)
-            nxt, state, term, trunc = env.step(None, state, out.command)
+            nxt, state, _, term, trunc, _ = env.step(None, state, out.command)
             root = NodeTrace(jnp.bool_(True), jnp.int8(out.status), jnp.int32(0), out.trace)
             total += float(reward_fn(obs, nxt, root))
             t += 1

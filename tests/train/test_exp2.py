@@ -14,11 +14,11 @@ from _fight_obs import batch_obs
 import sims
 from jaxbt import compile as compile_tree
 from jaxbt.learning import action_space, observation_space
-from train import experiments as ex
-from train import experiments_exp23 as ex23
-from train import thesis_trees as tt
-from train import thesis_trees2 as t2
-from train.rewards import fight_reward
+from train.thesis import exp1 as ex
+from train.thesis import exp23 as ex23
+from train.thesis import exp1_trees as tt
+from train.thesis import exp23_trees as t2
+from train.nodes.rewards import fight_reward
 
 
 def _tick(node, obs):

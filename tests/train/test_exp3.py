@@ -13,18 +13,18 @@ import pytest
 from _fight_obs import batch_obs, fake_fight_world
 
 from jaxbt.learning import observation_space
-from train import experiments as ex
-from train import experiments_exp23 as ex23
-from train import policies as pol
-from train import thesis_trees as tt
-from train import thesis_trees2 as t2
-from train.evaluate import EvalResult
-from train.mob_worlds import TypedWorlds, inverse_length_weights, rotation_types
-from train.policies import learning_nodes
-from train.rewards import fight_reward
-from train.tree_env import Pool
-from train.tree_learners import NodeLearner
-from train.tree_train import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.thesis import exp1 as ex
+from train.thesis import exp23 as ex23
+from train.nodes import policies as pol
+from train.thesis import exp1_trees as tt
+from train.thesis import exp23_trees as t2
+from train.nodes.evaluate import EvalResult
+from train.envs.typed import TypedWorlds, inverse_length_weights, rotation_types
+from train.nodes.policies import learning_nodes
+from train.nodes.rewards import fight_reward
+from train.envs.worlds import Pool
+from train.nodes.learners import NodeLearner
+from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
 
 WORLD = fake_fight_world()
 DQN = ex.dqn_algorithm(ex.budget_of("tiny")).replace(widths=(16,), learning_starts=16,

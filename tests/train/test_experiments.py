@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from train import experiments as ex
-from train.evaluate import EvalResult
+from train.thesis import exp1 as ex
+from train.nodes.evaluate import EvalResult
 
 THESIS_ROWS = ["DQN", "DQN 5 obs", "DQN continuous", "DQN 4 obs continuous", "DQN 8 move",
                "DQN 8 move stop", "PPO", "PPO 5 obs", "PPO continuous", "PPO 4 obs continuous",
@@ -78,7 +78,7 @@ def test_fast_dqn_settings_learn_from_the_unscaled_reward_at_replay_ratio_2():
 
 
 def test_evaluation_params_say_how_each_node_acts():
-    from train.tree_train import make_tree_trainer
+    from train.nodes.trainer import make_tree_trainer
 
     trainer = make_tree_trainer(ex.learning_setup(ex.configuration("DQN 5 obs"), "tiny"))
     params = trainer.init_params(jax.random.key(0))
@@ -107,7 +107,7 @@ def _fake_result(config, rng):
 
 
 def test_results_folder_has_every_row_and_figure(tmp_path):
-    from train.experiment_report import write_results
+    from train.thesis.report import write_results
 
     rng = np.random.default_rng(0)
     results = [_fake_result(c, rng) for c in ex.EXP1]
@@ -171,7 +171,7 @@ def test_manual_kills_reliably_and_random_does_not():
 
 
 def test_ordering_against_the_thesis():
-    from train.experiment_report import ordering_markdown
+    from train.thesis.report import ordering_markdown
 
     def row(name, mean, steps=0):
         return {"configuration": name, "reward": {"mean": mean}, "training_steps": steps}

@@ -5,9 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train import ppo
-from train.envs import EnvBatch, make_gymnax
-from train.returns import gae
+from train.algos import ppo
+from train.envs.batch import EnvBatch
+from train.envs.gymnax import make_gymnax
+from train.algos.returns import gae
 
 F, T = False, True
 

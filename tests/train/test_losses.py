@@ -5,10 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train import losses, networks
-from train.dqn import DQNConfig, dqn_loss
-from train.envs import ActionSpec
-from train.types import Transition
+from train.algos import losses
+from train.algos import networks
+from train.algos.dqn import DQNConfig, dqn_loss
+from train.core import ActionSpec
+from train.core import Transition
 
 
 def test_huber_quadratic_inside_linear_outside():

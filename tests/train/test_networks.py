@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train import networks
-from train.envs import ActionSpec
+from train.algos import networks
+from train.core import ActionSpec
 
 DISCRETE = ActionSpec(nvec=(3,), scalar=True)
 MULTI = ActionSpec(nvec=(2, 3), scalar=False)
@@ -113,7 +113,7 @@ def test_orthogonal_init_equals_flax_plain_and_vmapped_with_one_qr_per_matrix():
     # The vmapped QR runs matrix by matrix (jaxlib's batched CPU QR can deadlock in its pool).
     import flax.linen as nn
 
-    from train.networks import _orthogonal
+    from train.algos.networks import _orthogonal
 
     keys = jax.random.split(jax.random.key(3), 3)
     for scale, shape in ((np.sqrt(2.0), (4, 64)), (0.01, (64, 2)), (1.0, (9, 5))):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from train.metrics import CsvSink, read_csv, rows_of
-from train.plots import plot_histories, plot_learning_curve, save_figure, smooth
+from train.io.metrics import CsvSink, read_csv, rows_of
+from train.io.plots import plot_histories, plot_learning_curve, save_figure, smooth
 
 
 def reference_smooth(values, window):

@@ -13,12 +13,12 @@ import sims
 from jaxbt import compile as compile_tree
 from jaxbt.learning import observation_space
 from jaxbt.nodes import LearningControl
-from train import experiments as ex
-from train import policies as pol
-from train import thesis_trees2 as t2
-from train.rewards import fight_reward
-from train.tree_learners import NodeLearner
-from train.tree_train import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.thesis import exp1 as ex
+from train.nodes import policies as pol
+from train.thesis import exp23_trees as t2
+from train.nodes.rewards import fight_reward
+from train.nodes.learners import NodeLearner
+from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
 
 WORLD = fake_fight_world()
 DQN = ex.dqn_algorithm(ex.budget_of("tiny")).replace(widths=(16,), learning_starts=16,

@@ -7,7 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train import dqn, networks, ppo, probes
+from train.algos import dqn
+from train.algos import networks
+from train.algos import ppo
+from train.algos import probes
 
 GAMMA = 0.9
 PPO_CONFIG = ppo.PPOConfig(

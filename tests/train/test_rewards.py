@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxbt.status import FAILURE, INVALID, RUNNING, SUCCESS
-from train.rewards import (
+from train.nodes.rewards import (
     FightReward,
     NodeTrace,
     StatusReward,

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from flax import struct
 
-from train import checkpoint as ck
-from train.envs import make_gymnax
-from train.metrics import NonFiniteError, read_csv
-from train.ppo import PPOConfig, make_train
-from train.run import checkpoint_path, run_training
+from train.io import checkpoint as ck
+from train.envs.gymnax import make_gymnax
+from train.io.metrics import NonFiniteError, read_csv
+from train.algos.ppo import PPOConfig, make_train
+from train.io.run import checkpoint_path, run_training
 
 TINY = PPOConfig.cartpole(
     num_envs=2,
@@ -66,8 +66,8 @@ def test_resume_continues_bit_identically(tmp_path, cartpole_trainer, uninterrup
 
 
 def test_dqn_resume_restores_the_replay_buffer_exactly(tmp_path):
-    from train.dqn import DQNConfig
-    from train.dqn import make_train as make_dqn
+    from train.algos.dqn import DQNConfig
+    from train.algos.dqn import make_train as make_dqn
 
     env, params = make_gymnax("CartPole-v1")
     config = DQNConfig.cartpole(

@@ -12,8 +12,10 @@ SCRIPT = textwrap.dedent(
     import json
     import jax
     import numpy as np
-    from train import dqn, ppo, sharding
-    from train.envs import make_gymnax
+    from train import sharding
+    from train.algos import dqn
+    from train.algos import ppo
+    from train.envs.gymnax import make_gymnax
 
     assert len(jax.devices()) == 2, jax.devices()
     env, params = make_gymnax("CartPole-v1")

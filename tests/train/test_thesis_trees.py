@@ -11,7 +11,7 @@ import pytest
 import sims
 from jaxbt import LearningAction, action_space, flatten_observation, observation_space
 from sims.commands import KEEP
-from train import thesis_trees as tt
+from train.thesis import exp1_trees as tt
 
 
 @pytest.fixture(scope="module")

@@ -21,11 +21,11 @@ from jaxbt import (
     Sequence,
     act,
 )
-from train.dqn import DQNConfig
-from train.rewards import StatusReward, ends_on_success
-from train.tree_env import FunctionalWorlds
-from train.tree_learners import NodeLearner
-from train.tree_train import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.algos.dqn import DQNConfig
+from train.nodes.rewards import StatusReward, ends_on_success
+from train.envs.worlds import FunctionalWorlds
+from train.nodes.learners import NodeLearner
+from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
 
 SCHEDULE = (True, True, False, True, True, True)  # the node is ticked at these mission ticks
 LENGTH = len(SCHEDULE)  # the mission ends after its 6th tick

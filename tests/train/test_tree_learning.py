@@ -1,4 +1,4 @@
-"""Learning through the tree end to end on the side world (train.tree_probes): two nodes in one
+"""Learning through the tree end to end on the side world (train.nodes.probes): two nodes in one
 tree learn at once (one DQN, one PPO), masks hold during training rollouts, frozen nodes stay
 bit-identical, and one node's parameters move into another tree."""
 
@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from jaxbt import Condition, Sequence
-from train import tree_probes as tp
-from train.checkpoint import MetaMismatchError
-from train.dqn import DQNConfig
-from train.evaluate import evaluate_learned, evaluate_tree
-from train.ppo import PPOConfig
-from train.run import NonFiniteError
-from train.tree_learners import NodeLearner
-from train.tree_train import (
+from train.nodes import probes as tp
+from train.io.checkpoint import MetaMismatchError
+from train.algos.dqn import DQNConfig
+from train.nodes.evaluate import evaluate_learned, evaluate_tree
+from train.algos.ppo import PPOConfig
+from train.io.run import NonFiniteError
+from train.nodes.learners import NodeLearner
+from train.nodes.trainer import (
     TreeConfig,
     TreeLearningSetup,
     load_node_params,

@@ -12,14 +12,14 @@ import pytest
 from jaxbt import Condition, Fallback, Feature, LearningAction, Sequence
 from jaxbt.examples import fight_actions, fight_conditions
 from jaxbt.reference import reference
-from train import tree_probes as tp
-from train.dqn import DQNConfig
-from train.ppo import PPOConfig
-from train.rewards import NodeTrace, fight_reward
-from train.tree_env import FunctionalWorlds, SimWorlds
-from train.tree_learners import NodeLearner
-from train.tree_rollout import can_act, node_view
-from train.tree_train import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.nodes import probes as tp
+from train.algos.dqn import DQNConfig
+from train.algos.ppo import PPOConfig
+from train.nodes.rewards import NodeTrace, fight_reward
+from train.envs.worlds import FunctionalWorlds, SimWorlds
+from train.nodes.learners import NodeLearner
+from train.nodes.rollout import can_act, node_view
+from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
 
 SMALL_DQN = DQNConfig(widths=(8,), learning_starts=0, batch_size=8)
 SMALL_PPO = PPOConfig(widths=(8,), num_minibatches=1, update_epochs=1)
@@ -116,7 +116,7 @@ def _reference_ticks(trainer, act_params, key, chunks):
             nxt, new_worlds, ends = [], [], []
             for w in range(n):
                 out = ref.tick(act_params, states[w], obs[w], tick_keys[w])
-                o2, world2, term, trunc = step_one(step_keys[w], worlds[w], out.command)
+                o2, world2, _, term, trunc, _ = step_one(step_keys[w], worlds[w], out.command)
                 rec = {"term": bool(term), "trunc": bool(trunc)}
                 for name, b in trainer.learners.items():
                     lt = out.trace.learning[name]

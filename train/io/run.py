@@ -16,8 +16,8 @@ from typing import Any
 import jax
 import numpy as np
 
-from train.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from train.metrics import (
+from train.io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from train.io.metrics import (
     CsvSink,
     NonFiniteError,
     ProgressSink,

@@ -1,135 +1,29 @@
-"""The functional environment protocol, a gymnax adapter and a vmapped auto-resetting batch.
-
-An environment is unbatched and never resets itself:
-`reset(key, params) -> (obs, state)`,
-`step(key, state, action, params) -> (obs, state, reward, terminated, truncated, info)`,
-`observation_space(params)` (gymnasium Box) and `action_space(params)` (Discrete or MultiDiscrete).
-Action masks come from an optional `action_mask(state, params) -> bool[n_logits]` method, or from
-`info["action_mask"]` after a step. `EnvBatch` vmaps an environment and resets finished worlds.
-"""
+"""A vmapped batch of functional environments that resets finished ones, and a greedy evaluator."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
-import gymnasium
 import jax
 import jax.numpy as jnp
-import numpy as np
+from flax import struct
 
-from train.types import EnvBatchState, Transition
-
-
-class FunctionalEnv(Protocol):
-    """What `train` needs of an environment (gymnax-1.x-like, but without auto-reset)."""
-
-    def reset(self, key: jax.Array, params: Any) -> tuple[Any, Any]: ...
-
-    def step(
-        self, key: jax.Array, state: Any, action: jax.Array, params: Any
-    ) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array, dict]: ...
-
-    def observation_space(self, params: Any) -> gymnasium.spaces.Space: ...
-
-    def action_space(self, params: Any) -> gymnasium.spaces.Space: ...
+from train.core import ActionSpec, PyTree, Transition, obs_size
+from train.envs.contract import FunctionalEnv
 
 
-@dataclass(frozen=True)
-class ActionSpec:
-    """Shape of a discrete action space: `nvec[i]` choices for sub-action i.
+@struct.dataclass
+class EnvBatchState:
+    """A vmapped batch of environments plus the running statistics of their current episodes."""
 
-    A Discrete space has one sub-action and its actions are scalars; a MultiDiscrete space's
-    actions have shape (len(nvec),). Logits and masks are flat: (sum(nvec),).
-    """
-
-    nvec: tuple[int, ...]
-    scalar: bool
-
-    @property
-    def n_logits(self) -> int:
-        return int(sum(self.nvec))
-
-    @classmethod
-    def from_space(cls, space: gymnasium.spaces.Space) -> ActionSpec:
-        if isinstance(space, gymnasium.spaces.Discrete):
-            if int(space.start) != 0:
-                raise ValueError(f"action_space: Discrete start must be 0, got {space.start}")
-            return cls(nvec=(int(space.n),), scalar=True)
-        if isinstance(space, gymnasium.spaces.MultiDiscrete):
-            nvec = np.asarray(space.nvec)
-            if nvec.ndim != 1:
-                raise ValueError(f"action_space: MultiDiscrete nvec must be 1-D, got {nvec.shape}")
-            return cls(nvec=tuple(int(n) for n in nvec), scalar=False)
-        raise TypeError(
-            "action_space: expected gymnasium Discrete or MultiDiscrete, "
-            f"got {type(space).__name__}"
-        )
+    env_state: PyTree
+    obs: jax.Array
+    mask: jax.Array
+    episode_return: jax.Array  # f32 (n_envs,) return so far of each running episode
+    episode_length: jax.Array  # i32 (n_envs,)
 
 
-def obs_size(space: gymnasium.spaces.Space) -> int:
-    """Flat size of a Box observation space (the learners read flat float vectors)."""
-    if not isinstance(space, gymnasium.spaces.Box):
-        raise TypeError(f"observation_space: expected gymnasium Box, got {type(space).__name__}")
-    return int(np.prod(space.shape))
-
-
-def _gymnax_space_to_gymnasium(space: Any) -> gymnasium.spaces.Space:
-    name = type(space).__name__
-    if name == "Discrete":
-        return gymnasium.spaces.Discrete(int(space.n))
-    if name == "Box":
-        low = np.broadcast_to(np.asarray(space.low, np.float32), space.shape)
-        high = np.broadcast_to(np.asarray(space.high, np.float32), space.shape)
-        return gymnasium.spaces.Box(low, high, shape=tuple(space.shape), dtype=np.float32)
-    raise TypeError(f"gymnax space {name} has no gymnasium counterpart here")
-
-
-class GymnaxEnv:
-    """Adapts a gymnax 1.x environment: its step without gymnax's own auto-reset.
-
-    gymnax 1.0.1's `step_env` reports natural termination only; truncation is its time limit,
-    `is_truncated(state, params)`, reported here only when the episode did not also terminate.
-    """
-
-    def __init__(self, env: Any):
-        self.env = env
-
-    @property
-    def default_params(self) -> Any:
-        return self.env.default_params
-
-    @property
-    def name(self) -> str:
-        return self.env.name
-
-    def reset(self, key: jax.Array, params: Any) -> tuple[jax.Array, Any]:
-        return self.env.reset_env(key, params)
-
-    def step(self, key, state, action, params):
-        obs, state, reward, terminated, info = self.env.step_env(key, state, action, params)
-        terminated = jnp.asarray(terminated, bool)
-        truncated = jnp.logical_and(self.env.is_truncated(state, params), ~terminated)
-        return obs, state, jnp.asarray(reward, jnp.float32), terminated, truncated, dict(info)
-
-    def observation_space(self, params: Any) -> gymnasium.spaces.Space:
-        with jax.ensure_compile_time_eval():  # spaces are static even when asked inside a jit
-            return _gymnax_space_to_gymnasium(self.env.observation_space(params))
-
-    def action_space(self, params: Any) -> gymnasium.spaces.Space:
-        with jax.ensure_compile_time_eval():
-            return _gymnax_space_to_gymnasium(self.env.action_space(params))
-
-
-def make_gymnax(name: str, **kwargs: Any) -> tuple[GymnaxEnv, Any]:
-    """`gymnax.make(name)` wrapped in the functional protocol: returns (env, default params)."""
-    import gymnax
-
-    env, params = gymnax.make(name, **kwargs)
-    return GymnaxEnv(env), params
-
-
-def _tree_select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
+def tree_select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
     """Per-world select over a batched pytree: `pred` has shape (n,)."""
 
     def pick(a, b):
@@ -195,9 +89,9 @@ class EnvBatch:
                 jax.random.split(key, self.n_envs)
             )
             return (
-                _tree_select(done, new_state, state),
-                _tree_select(done, new_obs, obs),
-                _tree_select(done, new_mask, mask),
+                tree_select(done, new_state, state),
+                tree_select(done, new_obs, obs),
+                tree_select(done, new_mask, mask),
             )
         k = min(self.max_resets_per_step, self.n_envs)
         n = self.n_envs
@@ -295,3 +189,6 @@ def evaluate_policy(
 
     init = (obs, state, mask, jnp.zeros((n_episodes,)), jnp.ones((n_episodes,), bool), 0, run_key)
     return jax.lax.while_loop(cond, body, init)[3]
+
+
+__all__ = ["EnvBatch", "EnvBatchState", "evaluate_policy", "tree_select"]

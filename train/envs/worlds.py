@@ -1,8 +1,11 @@
-"""Worlds a tree acts in: an observation dict in, a command dict out, finished worlds reset cheaply.
+"""Worlds a tree acts in: the functional contract (`train.envs.contract`) with an observation dict
+for the tree to read, a command dict as the action, and finished worlds reset from a pool.
 
 A world env is unbatched and never resets itself:
-- `reset(key) -> (obs, state)`, `step(key, state, command) -> (obs, state, terminated, truncated)`
-  (terminated: the mission ended by an event; truncated: by the time limit);
+- `reset(key, params=None) -> (obs, state)`, `step(key, state, command, params=None) -> (obs,
+  state, reward, terminated, truncated, info)` (terminated: the mission ended by an event;
+  truncated: by the time limit; reward 0: a tree's rewards belong to its learning nodes;
+  params None: the world's own);
 - `command`: the command template (every field at its "no change" value), `time_limit`: the
   longest mission in ticks (evaluation stops there);
 - `make_pool(key, size)` and `reset_done(key, pool, obs, state, done)` (batched): finished worlds
@@ -38,12 +41,16 @@ class WorldEnv:
     command: Mapping[str, jax.Array]
     time_limit: int
 
-    def reset(self, key: jax.Array) -> tuple[Obs, Any]:
+    def reset(self, key: jax.Array, params: Any = None) -> tuple[Obs, Any]:
         raise NotImplementedError
 
-    def step(self, key: jax.Array, state: Any, command: Mapping[str, jax.Array]
-             ) -> tuple[Obs, Any, jax.Array, jax.Array]:
+    def step(self, key: jax.Array, state: Any, command: Mapping[str, jax.Array],
+             params: Any = None) -> tuple[Obs, Any, jax.Array, jax.Array, jax.Array, dict]:
         raise NotImplementedError
+
+    @property
+    def default_params(self) -> Any:
+        return None
 
     def make_pool(self, key: jax.Array, size: int, chunk: int = 64) -> Pool:
         """`size` fresh worlds, generated in chunks (vmapped generation slows with batch size)."""
@@ -85,13 +92,14 @@ class FunctionalWorlds(WorldEnv):
             raise ValueError(f"FunctionalWorlds: time_limit must be >= 1, got {self.time_limit}")
         object.__setattr__(self, "command", {k: jnp.asarray(v) for k, v in self.command.items()})
 
-    def reset(self, key: jax.Array) -> tuple[Obs, Any]:
+    def reset(self, key: jax.Array, params: Any = None) -> tuple[Obs, Any]:
         obs, state = self.reset_fn(key)
         return dict(obs), state
 
-    def step(self, key, state, command):
+    def step(self, key, state, command, params=None):
         obs, state, terminated, truncated = self.step_fn(key, state, command)
-        return dict(obs), state, jnp.asarray(terminated, bool), jnp.asarray(truncated, bool)
+        return (dict(obs), state, jnp.zeros((), jnp.float32), jnp.asarray(terminated, bool),
+                jnp.asarray(truncated, bool), {})
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,20 +133,27 @@ class SimWorlds(WorldEnv):
     def time_limit(self) -> int:  # type: ignore[override]
         return int(self.params.time_limit)
 
-    def reset(self, key: jax.Array) -> tuple[Obs, Any]:
+    @property
+    def default_params(self) -> Any:
+        return self.params
+
+    def reset(self, key: jax.Array, params: Any = None) -> tuple[Obs, Any]:
         import sims
 
-        world = sims.reset(key, self.params, self.static)
-        return sims.observe(world, self.params), world
+        params = self.params if params is None else params
+        world = sims.reset(key, params, self.static)
+        return sims.observe(world, params), world
 
-    def step(self, key, state, command):
+    def step(self, key, state, command, params=None):
         import sims
         from sims.env import end_flags
 
         del key  # the world carries its own key
-        world = sims.step(state, dict(command), self.params)
-        terminated, truncated = end_flags(world, self.params)
-        return sims.observe(world, self.params), world, terminated, truncated
+        params = self.params if params is None else params
+        world = sims.step(state, dict(command), params)
+        terminated, truncated = end_flags(world, params)
+        return (sims.observe(world, params), world, jnp.zeros((), jnp.float32), terminated,
+                truncated, {})
 
     def make_pool(self, key: jax.Array, size: int, chunk: int = 64) -> Pool:
         import sims

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sims.pool import replace_finished
-from train.tree_env import SimWorlds
+from train.envs.worlds import SimWorlds
 
 
 def inverse_length_weights(mean_lengths: Sequence[float]) -> tuple[float, ...]:
@@ -50,12 +50,13 @@ class TypedWorlds(SimWorlds):
         logits = jnp.log(jnp.asarray(self.type_weights, jnp.float32))
         return jax.random.categorical(key, logits, shape=shape).astype(jnp.int32)
 
-    def reset(self, key: jax.Array):
+    def reset(self, key: jax.Array, params=None):
         import sims
 
+        params = self.params if params is None else params
         k_type, k_world = jax.random.split(key)
-        world = sims.reset(k_world, self.params, self.static, self._draw(k_type, ()))
-        return sims.observe(world, self.params), world
+        world = sims.reset(k_world, params, self.static, self._draw(k_type, ()))
+        return sims.observe(world, params), world
 
     def reset_done(self, key, pool, obs, state, done):
         """Replace each finished world by a pool world of a freshly drawn type (pool world i has

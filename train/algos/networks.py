@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from train.envs import ActionSpec
+from train.core import ActionSpec
 
 MASKED_LOGIT = -1e9  # finite, so p * log p stays 0 * finite = 0 in the entropy
 ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
@@ -198,11 +198,6 @@ def select_q(spec: ActionSpec, q: jax.Array, action: jax.Array) -> jax.Array:
     return jnp.stack(parts, axis=-1)
 
 
-def max_q(spec: ActionSpec, q: jax.Array) -> jax.Array:
-    """Max over each sub-action's slice: shape (..., n_sub)."""
-    return jnp.stack(_per_sub(spec, q, lambda x: jnp.max(x, axis=-1)), axis=-1)
-
-
 def random_action(
     key: jax.Array, spec: ActionSpec, mask: jax.Array, batch: tuple = ()
 ) -> jax.Array:
@@ -210,3 +205,14 @@ def random_action(
     logits = jnp.where(mask, 0.0, MASKED_LOGIT)
     logits = jnp.broadcast_to(logits, batch + (spec.n_logits,))
     return sample_action(key, spec, logits)
+
+
+def allow_all_if_empty(mask: jax.Array, nvec: tuple[int, ...]) -> jax.Array:
+    """Per sub-action, a mask with nothing allowed becomes all allowed (a next state in which
+    the node could not act gives no information about its choices; this keeps targets finite)."""
+    offsets = np.cumsum((0,) + tuple(nvec))
+    parts = []
+    for g in range(len(nvec)):
+        m = mask[..., offsets[g]:offsets[g + 1]]
+        parts.append(jnp.where(m.any(axis=-1, keepdims=True), m, True))
+    return jnp.concatenate(parts, axis=-1)

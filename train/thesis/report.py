@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from train.plots import new_figure, plot_learning_curve, save_figure
+from train.io.plots import new_figure, plot_learning_curve, save_figure
 
 METRICS = ("reward", "health", "steps")
 _TITLES = {"reward": "Reward", "health": "Health remaining", "steps": "Step count"}

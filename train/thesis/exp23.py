@@ -14,11 +14,11 @@ per enemy type, the best policy of all the others by that type's mean health, Ob
 included (its nodes then observe the type), frozen; for the creeper also a policy newly
 trained alone, kept if its selection evaluation beats the others' creeper policies).
 Missions are drawn with type probabilities proportional to 1 / (Manual's mean mission length
-of that type), so each type gets about the same number of ticks (`train.mob_worlds`);
+of that type), so each type gets about the same number of ticks (`train.envs.typed`);
 Combined's creeper node trains on creeper missions only. Every configuration is evaluated on
 `eval_episodes` missions of each type.
 
-The results folders are Experiment 1's (`train.experiment_report`), plus for Experiment 3
+The results folders are Experiment 1's (`train.thesis.report`), plus for Experiment 3
 `per_type.md`, `per_type.json` and `box_by_type_<metric>.png` (Figures 33-35).
 """
 
@@ -35,17 +35,17 @@ from typing import Any
 import jax
 import numpy as np
 
-from train import experiment_report as report
-from train import experiments as ex
-from train import thesis_trees as tt
-from train import thesis_trees2 as t2
-from train.evaluate import EvalResult, evaluate_tree
-from train.mob_worlds import TypedWorlds, inverse_length_weights, rotation_reset, rotation_types
-from train.policies import PolicyError, export_policy, import_policy, retrain_node
-from train.rewards import fight_reward
-from train.tree_env import SimWorlds
-from train.tree_learners import NodeLearner
-from train.tree_train import TreeLearningSetup, make_tree_trainer, train_tree
+from train.envs.typed import TypedWorlds, inverse_length_weights, rotation_reset, rotation_types
+from train.envs.worlds import SimWorlds
+from train.nodes.evaluate import EvalResult, evaluate_tree
+from train.nodes.learners import NodeLearner
+from train.nodes.policies import PolicyError, export_policy, import_policy, retrain_node
+from train.nodes.rewards import fight_reward
+from train.nodes.trainer import TreeLearningSetup, make_tree_trainer, train_tree
+from train.thesis import exp1 as ex
+from train.thesis import exp1_trees as tt
+from train.thesis import exp23_trees as t2
+from train.thesis import report as report
 
 THESIS_TABLE4 = {"DQN": 1912.35, "DQN+turn": 2010.85, "DQN+reuse": 1834.32,
                  "DQN+reuse+turn": 1851.24, "Manual": 1630.4}
@@ -550,7 +550,7 @@ def per_type_markdown(results: Sequence[TreeResult]) -> str:
 
 def write_per_type(out: Path, results: Sequence[TreeResult]) -> dict[str, Path]:
     """per_type.md, per_type.json and box_by_type_<metric>.png (Figures 33-35)."""
-    from train.plots import new_figure, save_figure
+    from train.io.plots import new_figure, save_figure
 
     paths = {"per_type.md": out / "per_type.md", "per_type.json": out / "per_type.json"}
     paths["per_type.md"].write_text(per_type_markdown(results))

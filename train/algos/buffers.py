@@ -55,3 +55,27 @@ def buffer_sample(key: jax.Array, buffer: ReplayBuffer, batch_size: int) -> Any:
     """`batch_size` items drawn uniformly, with replacement, from the filled slots."""
     idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
     return jax.tree.map(lambda d: d[idx], buffer.data)
+
+
+def add_valid(buffer: ReplayBuffer, items: Any, valid: jax.Array) -> ReplayBuffer:
+    """Write only the items where `valid` (leading axis n <= capacity), oldest overwritten
+    first: valid items are moved to the front (stable) and the rest of the slots keep their
+    data."""
+    n = valid.shape[0]
+    cap = buffer.capacity
+    if n > cap:
+        raise ValueError(f"cannot add {n} items to a buffer of capacity {cap}")
+    order = jnp.argsort(~valid, stable=True)
+    count = valid.sum(dtype=jnp.int32)
+    write = jnp.arange(n) < count
+    idx = (buffer.position + jnp.arange(n)) % cap
+
+    def put(d: jax.Array, x: jax.Array) -> jax.Array:
+        x = x[order].astype(d.dtype)
+        keep = d[idx]
+        w = write.reshape((n,) + (1,) * (x.ndim - 1))
+        return d.at[idx].set(jnp.where(w, x, keep))
+
+    data = jax.tree.map(put, buffer.data, items)
+    return ReplayBuffer(data=data, position=(buffer.position + count) % cap,
+                        size=jnp.minimum(buffer.size + count, cap))

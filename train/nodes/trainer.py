@@ -7,7 +7,7 @@
     result = train_tree(setup, jax.random.key(0))
     result.params["Fight"]            # the node's trained network parameters
 
-One *update* is a rollout chunk (`rollout_steps` ticks of every world, see `train.tree_rollout`)
+One *update* is a rollout chunk (`rollout_steps` ticks of every world, see `train.nodes.rollout`)
 followed by the update of every non-frozen learning node from its own transitions, each with
 its own algorithm, network, optimiser and buffer. `update(state)` runs `updates_per_call` of
 them in one jitted `lax.scan`; `train_tree` drives it with `train.run.run_training` (progress
@@ -32,12 +32,12 @@ from jaxbt.blackboard import Entry
 from jaxbt.compile import CompiledTree
 from jaxbt.compile import compile as compile_tree
 from jaxbt.nodes import LearningNode, Node
-from train.checkpoint import describe_space, load_params, save_params
-from train.rewards import RewardFn
-from train.run import run_training
-from train.tree_env import Pool, WorldEnv
-from train.tree_learners import BoundLearner, NodeLearner, NodeLearnerError, NodeState
-from train.tree_rollout import NodeSteps, RolloutCarry, TreeRollout
+from train.envs.worlds import Pool, WorldEnv
+from train.io.checkpoint import describe_space, load_params, save_params
+from train.io.run import run_training
+from train.nodes.learners import BoundLearner, NodeLearner, NodeLearnerError, NodeState
+from train.nodes.rewards import RewardFn
+from train.nodes.rollout import NodeSteps, RolloutCarry, TreeRollout
 
 
 @dataclass(frozen=True)
@@ -167,7 +167,7 @@ class TreeTrainer:
                    temperature: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """What `tree.tick` takes as `params`: per learner `{"net", "explore"}`; explore
         defaults to 0 (greedy); a DQN node named in `temperature` samples a softmax of its
-        Q-values (see `train.tree_learners`)."""
+        Q-values (see `train.nodes.learners`)."""
         explore, temperature = explore or {}, temperature or {}
         return {name: b.act_params(params[name], explore.get(name, 0.0), temperature.get(name))
                 for name, b in self.learners.items()}

@@ -2,7 +2,7 @@
 
     rows = run_experiment("exp1", "results/exp1", budget="quick")
 
-trains every learned configuration of Table 3 through its tree (`train.tree_train`), evaluates
+trains every learned configuration of Table 3 through its tree (`train.nodes.trainer`), evaluates
 every configuration (learned, Manual, Random) over 50 missions with Table 2's reward applied
 after each tick (`train.evaluate`), and writes the results folder:
 
@@ -26,15 +26,14 @@ from typing import Any
 import jax
 import numpy as np
 
-from train import thesis_trees as tt
-from train.checkpoint import read_checkpoint_info, save_params
-from train.dqn import DQNConfig
-from train.evaluate import EvalResult, evaluate_tree
-from train.ppo import PPOConfig
-from train.rewards import fight_reward
-from train.tree_env import SimWorlds
-from train.tree_learners import NodeLearner
-from train.tree_train import (
+from train.algos.dqn import DQNConfig
+from train.algos.ppo import PPOConfig
+from train.envs.worlds import SimWorlds
+from train.io.checkpoint import read_checkpoint_info, save_params
+from train.nodes.evaluate import EvalResult, evaluate_tree
+from train.nodes.learners import NodeLearner
+from train.nodes.rewards import fight_reward
+from train.nodes.trainer import (
     TreeConfig,
     TreeLearningSetup,
     TreeTrainer,
@@ -43,6 +42,7 @@ from train.tree_train import (
     node_meta,
     train_tree,
 )
+from train.thesis import exp1_trees as tt
 
 KINDS = ("dqn", "ppo", "manual", "random")
 EVAL_MODES = ("predict", "as_trained", "greedy")
@@ -58,7 +58,7 @@ class ExperimentError(ValueError):
 @dataclass(frozen=True)
 class Configuration:
     """One row of Table 3: how the Fight node chooses (dqn, ppo, random) or the manual tree,
-    with the node's observation and action sets (`train.thesis_trees`)."""
+    with the node's observation and action sets (`train.thesis.exp1_trees`)."""
 
     name: str
     kind: str
@@ -494,7 +494,7 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
                    command: str | None = None) -> list[dict[str, Any]]:
     """Run an experiment (all its configurations, or the named ones) and write its results
     folder (see the module docstring). Returns the table rows."""
-    from train import experiment_report as report
+    from train.thesis import report as report
 
     chosen = (experiment_configurations(experiment) if configs is None
               else tuple(configuration(n, experiment) for n in configs))

@@ -1,8 +1,9 @@
-"""DQN (double Q, dueling, Huber loss, target network, replay in JAX) as one jittable run.
+"""DQN (double Q, dueling, Huber loss, target network, replay in JAX): `DQNConfig` and the `DQN`
+learner (`train.algos.learner`), used by flat-env training and by learning nodes alike.
 
-One *update* steps every environment `train_freq` times, then (once `learning_starts` transitions
-are stored) takes `gradient_steps` optimiser steps. The pure pieces `policy_step` and
-`update_from_batch` are separate from the environment loop, for callers with their own rollout.
+One *update* learns from a rollout chunk (`train_freq` steps of every environment): the chunk
+goes into the replay buffer, then (once `learning_starts` transitions are stored)
+`gradient_steps` optimiser steps are taken.
 """
 
 from __future__ import annotations
@@ -15,11 +16,11 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from train import losses, networks
-from train.buffers import ReplayBuffer, buffer_add, buffer_init, buffer_sample
-from train.envs import ActionSpec, EnvBatch, FunctionalEnv, evaluate_policy
-from train.ppo import episode_metrics, run_chunks
-from train.types import Trainer, TrainerState, Transition, check_config
+from train.algos import losses, networks
+from train.algos.buffers import ReplayBuffer, add_valid, buffer_add, buffer_init, buffer_sample
+from train.algos.learner import Batch, LearnerState, check_config
+from train.algos.trainer import make_train
+from train.core import ActionSpec, Transition, example_transition
 
 
 @dataclass(frozen=True)
@@ -68,10 +69,10 @@ class DQNConfig:
             raise ValueError(
                 f"DQNConfig.exploration_fraction must be in [0, 1], got {self.exploration_fraction}"
             )
-        if self.num_envs > self.buffer_size:
+        if self.num_envs * self.train_freq > self.buffer_size:
             raise ValueError(
-                f"DQNConfig.buffer_size={self.buffer_size} must hold one step of num_envs="
-                f"{self.num_envs}"
+                f"DQNConfig.buffer_size={self.buffer_size} must hold one rollout chunk of "
+                f"num_envs * train_freq = {self.num_envs * self.train_freq}"
             )
         if self.num_updates < 1:
             raise ValueError(
@@ -82,6 +83,15 @@ class DQNConfig:
     @property
     def steps_per_update(self) -> int:
         return self.num_envs * self.train_freq
+
+    @property
+    def rollout_steps(self) -> int:
+        """Steps of every environment per update (the rollout chunk's length)."""
+        return self.train_freq
+
+    def learner(self, spec: ActionSpec, obs_size: int, reward_scale: float = 1.0) -> DQN:
+        """The DQN learner with these settings for one action space and observation size."""
+        return DQN(self, spec, obs_size, reward_scale)
 
     @property
     def num_updates(self) -> int:
@@ -108,13 +118,8 @@ class DQNConfig:
     @classmethod
     def cartpole(cls, **changes: Any) -> DQNConfig:
         """Settings that solve gymnax CartPole-v1 on a CPU in 320k steps: 32 envs, 4 gradient
-        steps of 128 per 32 env steps, squared-error TD loss, learning rate annealed to 0.
-
-        Measured, 100 greedy episodes each: keys `jax.random.key(0..4)` vmapped 224, 500, 500,
-        500, 481; keys `split(key(0), 5)` 500, 500, 500, 486.5, 500 (9 of 10 solve).
-        Huber loss at this learning rate lets Q diverge (as SB3 does at the same settings);
-        160k steps ends between 110 and 440.
-        """
+        steps of 128 per 32 env steps, squared-error TD loss (the Huber loss lets Q diverge at
+        this learning rate), learning rate annealed to 0 (tests/train/test_cartpole.py)."""
         base = cls(
             total_timesteps=320_000, num_envs=32, buffer_size=50_000, learning_rate=1e-3,
             anneal_lr=True, batch_size=128, gamma=0.99, learning_starts=1000, train_freq=1,
@@ -275,113 +280,102 @@ def update_target(config: DQNConfig, params: Any, target_params: Any) -> Any:
     return optax.incremental_update(params, target_params, config.tau)
 
 
-def make_train(config: DQNConfig, env: FunctionalEnv, env_params: Any = None) -> Trainer:
-    """Build the pure functions of a DQN run on `env` (see `train.types.Trainer`)."""
-    envs = EnvBatch(env, config.num_envs, env_params, config.max_resets_per_step)
-    env_params = envs.env_params
-    spec = envs.action_spec
-    network = make_network(config, spec)
-    tx = make_optimizer(config)
-    n_sub = len(spec.nvec)
+class DQN:
+    """The DQN learner: epsilon-greedy (or softmax, see `act_params`) acting, replay, double-Q
+    targets, target network. `reward_scale` is the scale the node's rewards were multiplied by,
+    so a softmax temperature can be given in the reward's own units."""
 
-    def example_transition() -> Transition:
-        obs = jnp.zeros((envs.obs_size,), jnp.float32)
-        action = jnp.zeros((), jnp.int32) if spec.scalar else jnp.zeros((n_sub,), jnp.int32)
-        mask = jnp.ones((spec.n_logits,), bool)
-        flag = jnp.zeros((), bool)
-        return Transition(obs, action, jnp.zeros(()), flag, flag, obs, mask, mask)
+    name = "dqn"
 
-    def init(key: jax.Array) -> TrainerState:
-        net_key, env_key, run_key = jax.random.split(key, 3)
-        params = network.init(net_key, jnp.zeros((envs.obs_size,), jnp.float32))
+    def __init__(self, config: DQNConfig, spec: ActionSpec, obs_size: int,
+                 reward_scale: float = 1.0) -> None:
+        self.config, self.spec, self.obs_size = config, spec, int(obs_size)
+        self.reward_scale = float(reward_scale)
+        self.network = make_network(config, spec)
+        self.tx = make_optimizer(config)
+
+    def init(self, key: jax.Array, params: Any = None) -> LearnerState:
+        if params is None:
+            params = self.network.init(key, jnp.zeros((self.obs_size,), jnp.float32))
+        buffer = buffer_init(example_transition(self.obs_size, self.spec),
+                             self.config.buffer_size)
         zero = jnp.zeros((), jnp.int32)
-        return TrainerState(
-            params=params, target_params=params, opt_state=tx.init(params),
-            buffer=buffer_init(example_transition(), config.buffer_size), env=envs.reset(env_key),
-            key=run_key, update_step=zero, env_steps=zero, grad_steps=zero,
-        )
+        return LearnerState(params, params, self.tx.init(params), buffer, zero, zero)
 
-    def learn(carry: tuple, key: jax.Array) -> tuple[tuple, dict]:
-        params, opt_state, target_params, buffer = carry
-        batch = buffer_sample(key, buffer, config.batch_size)
-        params, opt_state, metrics = update_from_batch(
-            network, spec, config, tx, params, target_params, opt_state, batch
-        )
-        return (params, opt_state, target_params, buffer), metrics
+    def act_params(self, net: Any, explore: Any = 0.0, temperature: Any = None
+                   ) -> dict[str, Any]:
+        """`explore` is epsilon; a `temperature` (reward units) switches to sampling from the
+        softmax of the Q-values (Stable-Baselines 2's `predict(deterministic=False)` at 1)."""
+        params = {"net": net, "explore": jnp.asarray(explore, jnp.float32)}
+        if temperature is not None:
+            params["temperature"] = jnp.asarray(temperature, jnp.float32)
+        return params
 
-    def update_once(state: TrainerState, _: Any = None) -> tuple[TrainerState, dict]:
-        key, rollout_key, learn_key = jax.random.split(state.key, 3)
+    def act(self, params: dict[str, Any], obs: jax.Array, mask: jax.Array | None,
+            key: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
+        if "temperature" in params:  # Q-values back in reward units, then a softmax sample
+            q = self.network.apply(params["net"], obs) / (self.reward_scale
+                                                           * params["temperature"])
+            return networks.sample_action(key, self.spec, networks.apply_mask(q, mask)), {}
+        action, _ = policy_step(self.network, self.spec, params["net"], obs, mask, key,
+                                params["explore"])
+        return action, {}
 
-        def env_step(carry, key):
-            batch, buffer, env_steps = carry
-            act_key, step_key = jax.random.split(key)
-            action, _ = policy_step(network, spec, state.params, batch.obs, batch.mask, act_key,
-                                    behaviour_epsilon(config, env_steps))
-            batch, transition, stats = envs.step(step_key, batch, action)
-            buffer = buffer_add(buffer, transition)
-            return (batch, buffer, env_steps + config.num_envs), stats
+    def explore(self, state: LearnerState, env_steps: jax.Array) -> jax.Array:
+        return jnp.asarray(behaviour_epsilon(self.config, env_steps), jnp.float32)
 
-        (batch, buffer, env_steps), stats = jax.lax.scan(
-            env_step, (state.env, state.buffer, state.env_steps),
-            jax.random.split(rollout_key, config.train_freq),
-        )
-        learning = env_steps >= config.learning_starts
+    def final_explore(self) -> float:
+        return float(self.config.exploration_final_eps)
+
+    def update(self, state: LearnerState, batch: Batch, key: jax.Array,
+               env_steps_before: jax.Array, env_steps: jax.Array
+               ) -> tuple[LearnerState, dict[str, jax.Array]]:
+        cfg = self.config
+        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch.transition)
+        flat = flat.replace(next_mask=networks.allow_all_if_empty(flat.next_mask,
+                                                                  self.spec.nvec))
+        if batch.valid is None:
+            buffer = buffer_add(state.buffer, flat)
+            count = jnp.asarray(flat.reward.shape[0], jnp.int32)
+        else:
+            valid = batch.valid.reshape(-1)
+            buffer = add_valid(state.buffer, flat, valid)
+            count = valid.sum(dtype=jnp.int32)
+        seen = state.seen + count
+        learning = (seen >= cfg.learning_starts) & (buffer.size >= 1)
+
+        def learn(carry, k):
+            params, opt_state = carry
+            sample = buffer_sample(k, buffer, cfg.batch_size)
+            params, opt_state, metrics = update_from_batch(
+                self.network, self.spec, cfg, self.tx, params, state.target_params, opt_state,
+                sample)
+            return (params, opt_state), metrics
 
         def do_learn(args):
-            carry, metrics = jax.lax.scan(
-                learn, args, jax.random.split(learn_key, config.gradient_steps)
-            )
+            carry, metrics = jax.lax.scan(learn, args, jax.random.split(key, cfg.gradient_steps))
             return carry, jax.tree.map(jnp.mean, metrics)
 
         def skip_learn(args):
             zero = jnp.zeros((), jnp.float32)
             return args, {"loss": zero, "q_mean": zero, "td_abs": zero}
 
-        (params, opt_state, _, _), metrics = jax.lax.cond(
-            learning, do_learn, skip_learn,
-            (state.params, state.opt_state, state.target_params, buffer),
-        )
-        interval = config.target_update_interval
-        crossed = (env_steps // interval) > (state.env_steps // interval)
-        target_params = jax.tree.map(
+        (params, opt_state), metrics = jax.lax.cond(
+            learning, do_learn, skip_learn, (state.params, state.opt_state))
+        interval = cfg.target_update_interval
+        crossed = (env_steps // interval) > (env_steps_before // interval)
+        target = jax.tree.map(
             lambda new, old: jnp.where(learning & crossed, new, old),
-            update_target(config, params, state.target_params), state.target_params,
-        )
-        state = state.replace(
-            params=params, target_params=target_params, opt_state=opt_state, buffer=buffer,
-            env=batch, key=key, update_step=state.update_step + 1, env_steps=env_steps,
-            grad_steps=state.grad_steps + jnp.where(learning, config.gradient_steps, 0),
-        )
-        metrics = {
-            **metrics, **episode_metrics(stats), "epsilon": behaviour_epsilon(config, env_steps),
-            "env_steps": env_steps,
-        }
-        return state, metrics
-
-    def update(state: TrainerState) -> tuple[TrainerState, dict]:
-        return jax.lax.scan(update_once, state, None, length=config.updates_per_call)
-
-    def train(key: jax.Array) -> tuple[TrainerState, dict]:
-        return run_chunks(init(key), update, config.num_updates // config.updates_per_call)
-
-    def act(params, obs, key, greedy: bool = True, mask=None) -> jax.Array:
-        eps = 0.0 if greedy else config.exploration_final_eps
-        return policy_step(network, spec, params, obs, mask, key, eps)[0]
-
-    def evaluate(params, key, n_episodes: int) -> jax.Array:
-        def policy(obs, mask):
-            return policy_step(network, spec, params, obs, mask, key, 0.0)[0]
-
-        return evaluate_policy(key, env, env_params, policy, n_episodes, config.eval_max_steps)
-
-    return Trainer(
-        config=config, env=env, env_params=env_params, init=init, update=update, train=train,
-        act=act, evaluate=jax.jit(evaluate, static_argnums=2), num_updates=config.num_updates,
-        network=network,
-    )
+            update_target(cfg, params, state.target_params), state.target_params)
+        grad_steps = state.grad_steps + jnp.where(learning, cfg.gradient_steps, 0)
+        metrics = {**metrics, "epsilon": behaviour_epsilon(cfg, env_steps),
+                   "buffer_size": buffer.size, "grad_steps": grad_steps}
+        return state.replace(params=params, target_params=target, opt_state=opt_state,
+                             buffer=buffer, seen=seen, grad_steps=grad_steps), metrics
 
 
 __all__ = [
-    "DQNConfig", "ReplayBuffer", "behaviour_epsilon", "dqn_loss", "dqn_targets", "epsilon_at",
-    "make_train", "policy_step", "update_from_batch", "update_target",
+    "DQN", "DQNConfig", "ReplayBuffer", "Transition", "behaviour_epsilon", "dqn_loss",
+    "dqn_targets", "epsilon_at", "make_train", "policy_step", "update_from_batch",
+    "update_target",
 ]

@@ -19,8 +19,8 @@ import jax
 
 from jaxbt.learning import action_space, observation_space
 from jaxbt.nodes import Decorator, LearningAction, LearningNode, Node, SubTree
-from train.checkpoint import describe_space, read_checkpoint_info
-from train.tree_train import (
+from train.io.checkpoint import describe_space, read_checkpoint_info
+from train.nodes.trainer import (
     TreeLearningSetup,
     TreeTrainer,
     TreeTrainResult,
@@ -107,7 +107,7 @@ def export_policy(path: str | os.PathLike, trainer: TreeTrainer, name: str, para
     node_spaces(trainer, name)
     path = save_node_params(path, trainer, name, params)
     if meta:
-        from train.checkpoint import save_params
+        from train.io.checkpoint import save_params
 
         info = read_checkpoint_info(path)["meta"]
         path = save_params(path, params, {**info, **meta})
@@ -167,7 +167,7 @@ def retrain_node(setup: TreeLearningSetup, train: str | tuple[str, ...],
                  params: Mapping[str, Any], key: jax.Array, **train_kwargs: Any
                  ) -> TreeTrainResult:
     """Train only node(s) `train` of `setup` while every other learning node acts with its
-    `params` unchanged (`train.tree_train.train_tree`'s keyword arguments pass through)."""
+    `params` unchanged (`train.nodes.trainer.train_tree`'s keyword arguments pass through)."""
     learners = frozen_learners(setup, params, train)
     return train_tree(dataclasses.replace(setup, learners=learners), key, **train_kwargs)
 

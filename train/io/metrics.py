@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from train.checkpoint import write_atomic
+from train.io.checkpoint import write_atomic
 
 # Metrics that describe finished episodes; an update in which none finished carries no value.
 EPISODE_METRICS = ("episode_return", "episode_length")

@@ -1,7 +1,8 @@
-"""PPO (clipped objective, truncation-aware GAE), the whole run one jittable function.
+"""PPO (clipped objective, truncation-aware GAE): `PPOConfig` and the `PPO` learner
+(`train.algos.learner`), used by flat-env training and by learning nodes alike.
 
-The pure pieces `policy_step` and `update_from_rollout` are separate from the environment loop,
-so a caller with its own rollout (a behaviour tree with learning nodes) can reuse them.
+One *update* learns from a rollout chunk (`n_steps` steps of every environment): GAE, then
+`update_epochs` epochs of `num_minibatches` shuffled minibatches.
 """
 
 from __future__ import annotations
@@ -15,10 +16,11 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from train import losses, networks
-from train.envs import ActionSpec, EnvBatch, FunctionalEnv, evaluate_policy
-from train.returns import gae
-from train.types import Trainer, TrainerState, Transition, check_config
+from train.algos import losses, networks
+from train.algos.learner import Batch, LearnerState, check_config
+from train.algos.returns import gae
+from train.algos.trainer import make_train
+from train.core import ActionSpec, Transition
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,17 @@ class PPOConfig:
     @property
     def num_updates(self) -> int:
         return self.total_timesteps // self.batch_size
+
+    @property
+    def rollout_steps(self) -> int:
+        """Steps of every environment per update (the rollout chunk's length)."""
+        return self.n_steps
+
+    def learner(self, spec: ActionSpec, obs_size: int, reward_scale: float = 1.0) -> PPO:
+        """The PPO learner with these settings for one action space and observation size
+        (`reward_scale` is accepted for the common interface; PPO has no use for it)."""
+        del reward_scale
+        return PPO(self, spec, obs_size)
 
     def replace(self, **changes: Any) -> PPOConfig:
         return replace(self, **changes)
@@ -257,86 +270,77 @@ def _next_values(network: nn.Module, params: Any, rollout: Rollout, contiguous: 
     )
 
 
-def make_train(config: PPOConfig, env: FunctionalEnv, env_params: Any = None) -> Trainer:
-    """Build the pure functions of a PPO run on `env` (see `train.types.Trainer`)."""
-    envs = EnvBatch(env, config.num_envs, env_params, config.max_resets_per_step)
-    env_params = envs.env_params
-    spec = envs.action_spec
-    network = make_network(config, spec)
-    tx = make_optimizer(config)
+class PPO:
+    """The PPO learner: a sampled (explore 1) or argmax (explore 0) policy, GAE and the clipped
+    objective; steps that are not the learner's (`Batch.valid`) weigh 0 and cut its episodes."""
 
-    def init(key: jax.Array) -> TrainerState:
-        net_key, env_key, run_key = jax.random.split(key, 3)
-        params = network.init(net_key, jnp.zeros((envs.obs_size,), jnp.float32))
+    name = "ppo"
+
+    def __init__(self, config: PPOConfig, spec: ActionSpec, obs_size: int) -> None:
+        self.config, self.spec, self.obs_size = config, spec, int(obs_size)
+        self.network = make_network(config, spec)
+        self.tx = make_optimizer(config)
+
+    def init(self, key: jax.Array, params: Any = None) -> LearnerState:
+        if params is None:
+            params = self.network.init(key, jnp.zeros((self.obs_size,), jnp.float32))
         zero = jnp.zeros((), jnp.int32)
-        return TrainerState(
-            params=params, target_params=None, opt_state=tx.init(params), buffer=None,
-            env=envs.reset(env_key), key=run_key, update_step=zero, env_steps=zero,
-            grad_steps=zero,
-        )
+        return LearnerState(params, None, self.tx.init(params), None, zero, zero)
 
-    def update_once(state: TrainerState, _: Any = None) -> tuple[TrainerState, dict]:
-        key, rollout_key, update_key = jax.random.split(state.key, 3)
+    def act_params(self, net: Any, explore: Any = 0.0, temperature: Any = None
+                   ) -> dict[str, Any]:
+        if temperature is not None:
+            raise ValueError("a softmax temperature is for DQN (PPO samples its own policy)")
+        return {"net": net, "explore": jnp.asarray(explore, jnp.float32)}
 
-        def env_step(batch, key):
-            act_key, step_key = jax.random.split(key)
-            action, extras = policy_step(network, spec, state.params, batch.obs, batch.mask,
-                                         act_key)
-            batch, transition, stats = envs.step(step_key, batch, action)
-            return batch, (transition, extras["log_prob"], extras["value"], stats)
+    def act(self, params: dict[str, Any], obs: jax.Array, mask: jax.Array | None,
+            key: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
+        logits, value = self.network.apply(params["net"], obs)
+        logits = networks.apply_mask(logits, mask)
+        sampled = networks.sample_action(key, self.spec, logits)
+        greedy = networks.greedy_action(self.spec, logits)
+        action = jnp.where(params["explore"] > 0, sampled, greedy)
+        return action, {"log_prob": networks.log_prob(self.spec, logits, action), "value": value}
 
-        batch, (transition, logp, value, stats) = jax.lax.scan(
-            env_step, state.env, jax.random.split(rollout_key, config.n_steps)
-        )
-        params, opt_state, metrics = update_from_rollout(
-            network, spec, config, tx, state.params, state.opt_state,
-            Rollout(transition, logp, value), update_key, contiguous=True,
-        )
-        state = state.replace(
-            params=params, opt_state=opt_state, env=batch, key=key,
-            update_step=state.update_step + 1,
-            env_steps=state.env_steps + config.batch_size,
-            grad_steps=state.grad_steps + config.update_epochs * config.num_minibatches,
-        )
-        return state, {**metrics, **episode_metrics(stats), "env_steps": state.env_steps}
+    def explore(self, state: LearnerState, env_steps: jax.Array) -> jax.Array:
+        return jnp.ones((), jnp.float32)
 
-    def update(state: TrainerState) -> tuple[TrainerState, dict]:
-        return jax.lax.scan(update_once, state, None, length=config.updates_per_call)
+    def final_explore(self) -> float:
+        return 1.0
 
-    def train(key: jax.Array) -> tuple[TrainerState, dict]:
-        return run_chunks(init(key), update, config.num_updates // config.updates_per_call)
-
-    def act(params, obs, key, greedy: bool = True, mask=None) -> jax.Array:
-        return policy_step(network, spec, params, obs, mask, key, greedy)[0]
-
-    def evaluate(params, key, n_episodes: int) -> jax.Array:
-        def policy(obs, mask):
-            return policy_step(network, spec, params, obs, mask, key, greedy=True)[0]
-
-        return evaluate_policy(key, env, env_params, policy, n_episodes, config.eval_max_steps)
-
-    return Trainer(
-        config=config, env=env, env_params=env_params, init=init, update=update, train=train,
-        act=act, evaluate=jax.jit(evaluate, static_argnums=2), num_updates=config.num_updates,
-        network=network,
-    )
-
-
-def episode_metrics(stats: dict[str, jax.Array]) -> dict[str, jax.Array]:
-    """Episodes finished in one update: count, mean return and length (0 where none ended)."""
-    count = stats["done"].sum()
-    denom = jnp.maximum(count, 1)
-    return {
-        "episodes": count.astype(jnp.int32),
-        "episode_return": stats["episode_return"].sum() / denom,
-        "episode_length": stats["episode_length"].sum() / denom,
-    }
+    def update(self, state: LearnerState, batch: Batch, key: jax.Array,
+               env_steps_before: jax.Array, env_steps: jax.Array
+               ) -> tuple[LearnerState, dict[str, jax.Array]]:
+        cfg = self.config
+        tr = batch.transition
+        steps = cfg.update_epochs * cfg.num_minibatches
+        if batch.valid is None:
+            rollout = Rollout(tr, batch.extras["log_prob"], batch.extras["value"])
+            params, opt_state, metrics = update_from_rollout(
+                self.network, self.spec, cfg, self.tx, state.params, state.opt_state, rollout,
+                key, contiguous=True)
+            seen = state.seen + tr.reward.size
+            grad_steps = state.grad_steps + steps
+        else:
+            valid = batch.valid
+            rollout = Rollout(tr.replace(terminated=tr.terminated | ~valid),
+                              batch.extras["log_prob"], batch.extras["value"],
+                              valid.astype(jnp.float32))
+            params, opt_state, metrics = update_from_rollout(
+                self.network, self.spec, cfg, self.tx, state.params, state.opt_state, rollout,
+                key)
+            # A chunk with none of the learner's steps teaches nothing: keep the old state.
+            any_valid = valid.any()
+            params = jax.tree.map(lambda n, o: jnp.where(any_valid, n, o), params, state.params)
+            opt_state = jax.tree.map(lambda n, o: jnp.where(any_valid, n, o), opt_state,
+                                     state.opt_state)
+            seen = state.seen + valid.sum(dtype=jnp.int32)
+            grad_steps = state.grad_steps + jnp.where(any_valid, steps, 0)
+        return state.replace(params=params, opt_state=opt_state, seen=seen,
+                             grad_steps=grad_steps), {**metrics, "grad_steps": grad_steps}
 
 
-def run_chunks(state: TrainerState, update: Any, n_chunks: int) -> tuple[TrainerState, dict]:
-    """`update` applied `n_chunks` times in a scan, metrics flattened to one axis of updates.
-
-    The same function a caller would jit and call chunk by chunk, so both paths agree.
-    """
-    state, metrics = jax.lax.scan(lambda s, _: update(s), state, None, length=n_chunks)
-    return state, jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), metrics)
+__all__ = [
+    "PPO", "PPOConfig", "Rollout", "make_train", "policy_step", "ppo_loss",
+    "update_from_rollout",
+]

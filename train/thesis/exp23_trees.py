@@ -39,8 +39,8 @@ from jaxbt import (
     act,
 )
 from jaxbt.examples import IN_RANGE, SAFE_DISTANCE, fight_actions, fight_conditions
-from train import thesis_trees as tt
-from train.policies import copy_subtree
+from train.nodes.policies import copy_subtree
+from train.thesis import exp1_trees as tt
 
 CONTROL_NODE = "Control"
 """The name of Figure 22/24's learning control-flow node."""

@@ -13,8 +13,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxbt import SUCCESS, Action, Condition, Fallback, LearningAction, Node, Sequence, act
-from train.rewards import NodeTrace
-from train.tree_env import FunctionalWorlds
+from train.envs.worlds import FunctionalWorlds
+from train.nodes.rewards import NodeTrace
 
 
 def _obs(key: jax.Array, t: jax.Array, hit: jax.Array) -> dict[str, jax.Array]:

@@ -22,18 +22,17 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 
 from jaxbt.blackboard import BlackboardView
 from jaxbt.compile import CompiledTree
 from jaxbt.layout import TreeState
-from jaxbt.learning import action_nvec, flatten_observation, is_multi
+from jaxbt.learning import can_act, observe_node
 from jaxbt.nodes import LearningNode
-from train.rewards import NodeTrace, RewardFn
-from train.tree_env import Pool, WorldEnv
-from train.tree_learners import BoundLearner
-from train.types import Transition
+from train.core import Transition
+from train.envs.worlds import Pool, WorldEnv
+from train.nodes.learners import BoundLearner
+from train.nodes.rewards import NodeTrace, RewardFn
 
 
 @struct.dataclass
@@ -92,27 +91,7 @@ def node_view(node: LearningNode, path: str, obs: Mapping[str, Any], state: Tree
               ) -> tuple[jax.Array, jax.Array]:
     """A learning node's flat observation and action mask at `obs`, with the blackboard of
     `state` (what it would see if ticked first thing)."""
-    view = BlackboardView(state.blackboard, state.known, path)
-    obs_vec = flatten_observation(node, [f.fn(obs, view) for f in node.observation])
-    nvec = action_nvec(node)
-    if node.masks is None:
-        masks: tuple = (None,) * sum(nvec)
-    elif is_multi(node):
-        masks = tuple(m for group in node.masks for m in group)
-    else:
-        masks = tuple(node.masks)
-    mask = jnp.stack([jnp.asarray(True) if m is None else jnp.asarray(m.fn(obs, view), bool)
-                      for m in masks])
-    return obs_vec, mask
-
-
-def can_act(mask: jax.Array, nvec: tuple[int, ...]) -> jax.Array:
-    """Every sub-action has an allowed choice (else the node fails without choosing)."""
-    offsets = np.cumsum((0,) + tuple(nvec))
-    ok = jnp.asarray(True)
-    for g in range(len(nvec)):
-        ok = ok & mask[..., offsets[g]:offsets[g + 1]].any(axis=-1)
-    return ok
+    return observe_node(node, obs, BlackboardView(state.blackboard, state.known, path))
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,7 +150,7 @@ class TreeRollout:
         k_tick, k_step, k_reset = jax.random.split(key, 3)
         tick = jax.vmap(self.tree.tick, in_axes=(None, 0, 0, 0))
         out = tick(act_params, carry.tree_state, carry.obs, jax.random.split(k_tick, n))
-        next_obs, world, terminated, truncated = jax.vmap(self.env.step)(
+        next_obs, world, _, terminated, truncated, _ = jax.vmap(self.env.step)(
             jax.random.split(k_step, n), carry.world, out.command)
         mission_end = terminated | truncated
 

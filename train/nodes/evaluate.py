@@ -15,8 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxbt.compile import CompiledTree
-from train.rewards import NodeTrace, RewardFn
-from train.tree_env import WorldEnv
+from train.envs.worlds import WorldEnv
+from train.nodes.rewards import NodeTrace, RewardFn
 
 
 class EvalResult(NamedTuple):
@@ -71,7 +71,7 @@ def make_evaluator(tree: CompiledTree, env: WorldEnv, reward_fn: RewardFn, n_epi
     def body(params: Any, s: _Loop) -> _Loop:
         key, k_tick, k_step = jax.random.split(s.key, 3)
         out = tick(params, s.tree_state, s.obs, jax.random.split(k_tick, n))
-        next_obs, world, term, trunc = jax.vmap(env.step)(jax.random.split(k_step, n), s.world,
+        next_obs, world, _, term, trunc, _ = jax.vmap(env.step)(jax.random.split(k_step, n), s.world,
                                                          out.command)
         root = NodeTrace(jnp.ones((n,), bool), out.status, jnp.zeros((n,), jnp.int32),
                          out.trace)

@@ -1,0 +1,68 @@
+"""The train/ redesign changed no numbers: a few training chunks of Experiment 1's DQN 5 obs and
+PPO 5 obs rows and of DQN and PPO on CartPole, on fixed keys, against metrics recorded at the
+commit before the redesign (tests/train/data/redesign_behaviour.json)."""
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from train import make_gymnax, make_train
+from train.algos.dqn import DQNConfig
+from train.algos.ppo import PPOConfig
+from train.nodes.trainer import make_tree_trainer
+from train.thesis import exp1 as ex
+
+RECORDED = json.loads((Path(__file__).parent / "data" / "redesign_behaviour.json").read_text())
+
+
+def _flat(metrics):
+    return {"/".join(str(getattr(k, "key", k)) for k in path): np.asarray(v)
+            for path, v in jax.tree_util.tree_flatten_with_path(metrics)[0]}
+
+
+def _param_sums(params):
+    return [float(jnp.sum(jnp.asarray(x, jnp.float32))) for x in jax.tree.leaves(params)]
+
+
+def _compare(label, rows, params, env_steps):
+    old = RECORDED[label]
+    assert env_steps == old["env_steps"]
+    for got, want in zip(rows, old["metrics"], strict=True):
+        for name, value in want.items():  # every recorded metric, same name, same value
+            np.testing.assert_allclose(np.asarray(got[name], np.float64),
+                                       np.asarray(value, np.float64), rtol=1e-5, atol=1e-6,
+                                       err_msg=f"{label}: {name}")
+    np.testing.assert_allclose(params, old["params"], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["DQN 5 obs", "PPO 5 obs"])
+def test_exp1_rows_train_as_before(name):
+    budget = ex.replace_budget("tiny", total_steps=16 * 4 * 4 * 3)
+    trainer = make_tree_trainer(ex.learning_setup(ex.configuration(name), budget))
+    state = trainer.init(jax.random.key(7))
+    update = jax.jit(trainer.update)
+    rows = []
+    for _ in range(3):
+        state, metrics = update(state)
+        rows.append(_flat(metrics))
+    _compare(name, rows, _param_sums(state.params["Fight"]), int(state.env_steps))
+
+
+@pytest.mark.parametrize("label", ["dqn_cartpole", "ppo_cartpole"])
+def test_flat_trainers_train_as_before(label):
+    env, env_params = make_gymnax("CartPole-v1")
+    config = (DQNConfig.cartpole(total_timesteps=32 * 100 * 3, updates_per_call=100,
+                                 learning_starts=500) if label == "dqn_cartpole"
+              else PPOConfig.cartpole(total_timesteps=32 * 64 * 30))
+    trainer = make_train(config, env, env_params)
+    state = trainer.init(jax.random.key(3))
+    update = jax.jit(trainer.update)
+    rows = []
+    for _ in range(3):
+        state, metrics = update(state)
+        rows.append({k: np.asarray(v) for k, v in metrics.items()})
+    _compare(label, rows, _param_sums(state.params), int(state.env_steps))
