@@ -104,6 +104,30 @@ def flatten_observation(node: LearningNode, values: Sequence[Any]) -> jax.Array:
     return jnp.concatenate(parts) if parts else jnp.zeros((0,), jnp.float32)
 
 
+def observe_node(node: LearningNode, obs: Any, bb: Any) -> tuple[jax.Array, jax.Array]:
+    """What a learning node sees at `obs` with blackboard view `bb`: its flat float32
+    observation vector and its flat action mask (bool (sum(nvec),))."""
+    obs_vec = flatten_observation(node, [f.fn(obs, bb) for f in node.observation])
+    if node.masks is None:
+        masks: tuple = (None,) * sum(action_nvec(node))
+    elif is_multi(node):
+        masks = tuple(m for group in node.masks for m in group)
+    else:
+        masks = tuple(node.masks)
+    mask = jnp.stack([jnp.asarray(True) if m is None else jnp.asarray(m.fn(obs, bb), bool)
+                      for m in masks])
+    return obs_vec, mask
+
+
+def can_act(mask: jax.Array, nvec: Sequence[int]) -> jax.Array:
+    """Every sub-action has an allowed choice in `mask` (else the node fails without choosing)."""
+    offsets = np.cumsum((0,) + tuple(nvec))
+    ok = jnp.asarray(True)
+    for g in range(len(nvec)):
+        ok = ok & mask[..., offsets[g]:offsets[g + 1]].any(axis=-1)
+    return ok
+
+
 def feature_value(feature: Condition | Feature, obs: Any, bb: Any) -> Any:
     """The raw value of one observation feature."""
     return feature.fn(obs, bb)
