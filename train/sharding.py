@@ -41,23 +41,11 @@ def state_shardings(trainer: Trainer, mesh: Mesh) -> TrainerState:
     return shardings.replace(env=jax.tree.map(lambda _: split, abstract.env))
 
 
-def shard_state(state: TrainerState, shardings: TrainerState) -> TrainerState:
-    """Place a state on the mesh (device_put each leaf with its sharding)."""
-    return jax.tree.map(jax.device_put, state, shardings)
-
-
 def sharded_update(trainer: Trainer, mesh: Mesh) -> Callable[[TrainerState], tuple[Any, dict]]:
     """`trainer.update` jitted so the env batch stays split across the mesh between calls."""
     shardings = state_shardings(trainer, mesh)
     replicated = NamedSharding(mesh, PartitionSpec())
     return jax.jit(trainer.update, in_shardings=(shardings,), out_shardings=(shardings, replicated))
-
-
-def sharded_train(trainer: Trainer, mesh: Mesh) -> Callable[[jax.Array], tuple[Any, dict]]:
-    """`trainer.train` jitted with the final state's env batch split across the mesh."""
-    shardings = state_shardings(trainer, mesh)
-    replicated = NamedSharding(mesh, PartitionSpec())
-    return jax.jit(trainer.train, out_shardings=(shardings, replicated))
 
 
 def sharded_init(trainer: Trainer, mesh: Mesh) -> Callable[[jax.Array], TrainerState]:

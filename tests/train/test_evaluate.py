@@ -10,10 +10,10 @@ import pytest
 
 from jaxbt import SUCCESS, Action, Fallback, Sequence, act, compile
 from jaxbt.reference import reference
+from train.envs.worlds import FunctionalWorlds
 from train.nodes import probes as tp
 from train.nodes.evaluate import EvalResult, evaluate_tree
 from train.nodes.rewards import NodeTrace
-from train.envs.worlds import FunctionalWorlds
 
 
 def manual_tree():
@@ -36,7 +36,7 @@ def health_world():
 
     def step(key, state, command):
         inner, health = state
-        obs, inner, _, truncated = base.step(key, inner, command)
+        obs, inner, _, _, truncated, _ = base.step(key, inner, command)
         health = health - (obs["hit"] < 0)
         terminated = health <= 0
         return ({**obs, "health": health}, (inner, health), terminated,

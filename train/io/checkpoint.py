@@ -6,7 +6,12 @@ lists, numbers, strings and raw array buffers); restoring it runs no code, unlik
 checkpoint from elsewhere can be opened safely: the worst a bad file can do is be refused.
 
 Writes are atomic: the bytes go to a temporary file in the same directory, are fsynced, and then
-`os.replace` puts the file in place, so a crash mid-write leaves the previous checkpoint intact.
+`os.replace` puts the file in place, so a crash mid-write leaves the previous checkpoint intact;
+temporary files a killed write left behind are removed by the next write to that folder.
+
+A file is untrusted input: only a regular file is opened, its payload length is read from the
+header and checked against `MAX_PAYLOAD_BYTES` and the file's size before the payload is read,
+and every key of the decoded record is checked for presence and type (one clear error each).
 """
 
 from __future__ import annotations
@@ -16,8 +21,10 @@ import enum
 import hashlib
 import json
 import os
+import stat
 import struct as _struct
 import tempfile
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -31,6 +38,17 @@ MAGIC = b"JAXBTCKP"
 FORMAT_VERSION = 1
 _HEADER = _struct.Struct("<8sIQ32s")  # magic, format version, payload length, sha256(payload)
 _MAX_LISTED = 12  # differences listed in an error message before "... and N more"
+MAX_PAYLOAD_BYTES = 8 << 30
+"""The largest payload a checkpoint may declare (a replay buffer of millions of transitions fits);
+a header asking for more is refused before anything is read."""
+ORPHAN_AGE_SECONDS = 600.0
+"""A temporary file of another checkpoint this old is taken to be left by a killed write."""
+_RECORD_SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
+    "trainer_state": {"kind": (str,), "step": (int,), "config_type": (str, type(None)),
+                      "config": (str, type(None)), "meta": (str,), "key_paths": (dict,),
+                      "state": (dict, list, type(None))},
+    "params": {"kind": (str,), "meta": (str,), "key_paths": (dict,), "params": (dict, list)},
+}
 
 
 class CheckpointError(ValueError):
@@ -162,6 +180,7 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` so that readers see the old file or the new one, never a torn one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_orphans(path)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as handle:
@@ -174,6 +193,25 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
         raise
     _fsync_directory(path.parent)
     return path
+
+
+def remove_orphans(path: str | os.PathLike) -> list[Path]:
+    """Delete temporary files killed writes left beside `path`: every one of `path`'s own (a
+    write to the same file cannot be running beside this one) and other checkpoints' older
+    than `ORPHAN_AGE_SECONDS`. Returns what was removed."""
+    path = Path(path)
+    removed = []
+    now = time.time()
+    for tmp in path.parent.glob(".*.tmp"):
+        mine = tmp.name.startswith(f".{path.name}.")
+        try:
+            old = now - tmp.stat().st_mtime > ORPHAN_AGE_SECONDS
+            if (mine or old) and tmp.is_file():
+                tmp.unlink()
+                removed.append(tmp)
+        except OSError:  # gone already, or not ours to remove
+            continue
+    return removed
 
 
 def _fsync_directory(directory: Path) -> None:
@@ -195,40 +233,95 @@ def _frame(payload: bytes) -> bytes:
 
 
 def _read_payload(path: Path) -> dict:
-    """Read and verify a checkpoint file, returning its decoded payload dict."""
+    """Read and verify a checkpoint file, returning its decoded, schema-checked payload dict."""
     try:
-        blob = path.read_bytes()
+        info = os.stat(path)
     except FileNotFoundError:
         raise CheckpointError(f"checkpoint {path}: no such file") from None
-    if len(blob) < _HEADER.size:
-        raise CorruptCheckpointError(
-            f"checkpoint {path}: truncated ({len(blob)} bytes, "
-            f"shorter than the {_HEADER.size}-byte header)"
-        )
-    magic, version, length, digest = _HEADER.unpack_from(blob)
-    if magic != MAGIC:
-        raise CorruptCheckpointError(
-            f"checkpoint {path}: not a jaxbt checkpoint (bad magic bytes {magic!r})"
-        )
-    if version != FORMAT_VERSION:
-        raise CheckpointVersionError(
-            f"checkpoint {path}: format version {version}, this code reads version {FORMAT_VERSION}"
-        )
-    payload = blob[_HEADER.size :]
+    except OSError as err:
+        raise CheckpointError(f"checkpoint {path}: cannot be read ({err.strerror})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise CheckpointError(f"checkpoint {path}: is a directory, not a checkpoint file")
+    if not stat.S_ISREG(info.st_mode):
+        raise CheckpointError(f"checkpoint {path}: not a regular file (a FIFO, device or socket)")
+    try:
+        with open(path, "rb") as handle:
+            header = handle.read(_HEADER.size)
+            if len(header) < _HEADER.size:
+                raise CorruptCheckpointError(
+                    f"checkpoint {path}: truncated ({len(header)} bytes, "
+                    f"shorter than the {_HEADER.size}-byte header)")
+            magic, version, length, digest = _HEADER.unpack(header)
+            if magic != MAGIC:
+                raise CorruptCheckpointError(
+                    f"checkpoint {path}: not a jaxbt checkpoint (bad magic bytes {magic!r})")
+            if version != FORMAT_VERSION:
+                raise CheckpointVersionError(
+                    f"checkpoint {path}: format version {version}, this code reads version "
+                    f"{FORMAT_VERSION}")
+            if length > MAX_PAYLOAD_BYTES:
+                raise CorruptCheckpointError(
+                    f"checkpoint {path}: header declares a {length}-byte payload, over the "
+                    f"{MAX_PAYLOAD_BYTES}-byte limit")
+            on_disk = info.st_size - _HEADER.size
+            if on_disk != length:
+                raise CorruptCheckpointError(
+                    f"checkpoint {path}: truncated or padded "
+                    f"(payload is {on_disk} bytes, header says {length})")
+            payload = handle.read(length + 1)
+    except OSError as err:
+        raise CheckpointError(f"checkpoint {path}: cannot be read ({err.strerror})") from None
     if len(payload) != length:
         raise CorruptCheckpointError(
             f"checkpoint {path}: truncated or padded "
-            f"(payload is {len(payload)} bytes, header says {length})"
-        )
+            f"(payload is {len(payload)} bytes, header says {length})")
     if hashlib.sha256(payload).digest() != digest:
         raise CorruptCheckpointError(f"checkpoint {path}: checksum mismatch (the file is corrupt)")
     try:
         decoded = serialization.msgpack_restore(payload)
     except Exception as err:  # checksum matched, so this is a writer bug or a forged file
         raise CorruptCheckpointError(f"checkpoint {path}: payload does not decode ({err})") from err
-    if not isinstance(decoded, dict) or "kind" not in decoded:
+    return _check_record(path, decoded)
+
+
+def _check_record(path: Path, record: Any) -> dict:
+    """Refuse a decoded payload whose keys or types are not a checkpoint record's."""
+    if not isinstance(record, dict) or "kind" not in record:
         raise CorruptCheckpointError(f"checkpoint {path}: payload is not a checkpoint record")
-    return decoded
+    kind = record["kind"]
+    if kind not in _RECORD_SCHEMA:
+        raise CorruptCheckpointError(
+            f"checkpoint {path}: unknown record kind {kind!r} (known: {sorted(_RECORD_SCHEMA)})")
+    schema = _RECORD_SCHEMA[kind]
+    missing = sorted(set(schema) - set(record))
+    if missing:
+        raise CorruptCheckpointError(f"checkpoint {path}: record lacks key(s) {missing}")
+    extra = sorted(str(k) for k in set(record) - set(schema))
+    if extra:
+        raise CorruptCheckpointError(f"checkpoint {path}: record has unknown key(s) {extra}")
+    for key, types in schema.items():
+        value = record[key]
+        if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+            want = " or ".join(t.__name__ for t in types)
+            raise CorruptCheckpointError(
+                f"checkpoint {path}: record key {key!r} is a {type(value).__name__}, "
+                f"expected {want}")
+    if kind == "trainer_state" and record["step"] < 0:
+        raise CorruptCheckpointError(f"checkpoint {path}: negative step {record['step']}")
+    for key, impl in record["key_paths"].items():
+        if not isinstance(key, str) or not isinstance(impl, str):
+            raise CorruptCheckpointError(f"checkpoint {path}: key_paths entries must be "
+                                         f"strings, got {key!r}: {impl!r}")
+    for key in ("meta", "config"):
+        if record.get(key) is not None:
+            try:
+                value = json.loads(record[key])
+            except ValueError as err:
+                raise CorruptCheckpointError(
+                    f"checkpoint {path}: record key {key!r} is not JSON ({err})") from None
+            if key == "meta" and not isinstance(value, dict):
+                raise CorruptCheckpointError(f"checkpoint {path}: meta is not a JSON object")
+    return record
 
 
 # ---------------------------------------------------------------- trees with PRNG keys
@@ -342,10 +435,18 @@ def _as_template_leaf(template_leaf: Any, value: Any) -> jax.Array:
     if getattr(template_leaf, "weak_type", False) or (
         isinstance(template_leaf, jax.Array) and jax.typeof(template_leaf).weak_type
     ):
-        from jax._src.lax.lax import _convert_element_type  # no public way to make a weak array
-
-        array = _convert_element_type(array, array.dtype, weak_type=True)
+        array = _weakly_typed(array)
     return array
+
+
+def _weakly_typed(array: jax.Array) -> jax.Array:
+    """`array` as a weakly typed array, built from a Python scalar's weak zero (weak types
+    exist only for the default dtypes; others are returned as they are)."""
+    zero = 0.0 if jnp.issubdtype(array.dtype, jnp.floating) else 0
+    base = jax.lax.full_like(jnp.asarray(zero), 0, shape=array.shape)
+    if base.dtype != array.dtype:
+        return array
+    return base.at[...].set(array)
 
 
 # ---------------------------------------------------------------- whole training state

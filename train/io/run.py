@@ -118,40 +118,26 @@ def run_training(
             columns = chunk_columns(metrics, prefix)
             if f"{prefix}/env_steps" in columns:
                 columns = {"env_steps": columns.pop(f"{prefix}/env_steps"), **columns}
+            guard = columns.pop(f"{prefix}/guard", None)
             bad = find_non_finite(columns, skip=("env_steps",))
+            if guard is not None and (guard >= 0).any() and (
+                    bad is None or int(np.argmax(guard >= 0)) <= bad[0]):
+                index = int(np.argmax(guard >= 0))
+                name = trainer.guard_names(state)[int(guard[index])]
+                _raise_non_finite(f"{prefix}/{name}", "nan/inf", done + index + 1, columns,
+                                  index, ckpt, last_saved, sinks, done)
             if bad is None:
-                leaves = non_finite_leaves(
-                    {"params": new_state.params, "target_params": new_state.target_params}
-                    if hasattr(new_state, "target_params")
-                    else {"params": new_state.params}
-                )
+                # the whole state (parameters, optimiser, replay buffers, worlds), so that a
+                # checkpoint written from it is a good one
+                leaves = non_finite_leaves(new_state)
                 if leaves:
-                    _raise_non_finite(
-                        f"{prefix}/{leaves[0]}",
-                        "nan/inf",
-                        done + chunk,
-                        columns,
-                        chunk - 1,
-                        ckpt,
-                        last_saved,
-                        sinks,
-                        done,
-                    )
+                    _raise_non_finite(f"{prefix}/{leaves[0]}", "nan/inf", done + chunk,
+                                      columns, chunk - 1, ckpt, last_saved, sinks, done)
             else:
                 index, names = bad
                 value = describe_value(float(columns[names[0]][index]))
-                _raise_non_finite(
-                    names[0],
-                    value,
-                    done + index + 1,
-                    columns,
-                    index,
-                    ckpt,
-                    last_saved,
-                    sinks,
-                    done,
-                    also=names[1:],
-                )
+                _raise_non_finite(names[0], value, done + index + 1, columns, index, ckpt,
+                                  last_saved, sinks, done, also=names[1:])
             rows = rows_of(columns, done + 1)
             for sink in sinks:
                 sink.write(rows)

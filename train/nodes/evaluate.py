@@ -71,8 +71,8 @@ def make_evaluator(tree: CompiledTree, env: WorldEnv, reward_fn: RewardFn, n_epi
     def body(params: Any, s: _Loop) -> _Loop:
         key, k_tick, k_step = jax.random.split(s.key, 3)
         out = tick(params, s.tree_state, s.obs, jax.random.split(k_tick, n))
-        next_obs, world, _, term, trunc, _ = jax.vmap(env.step)(jax.random.split(k_step, n), s.world,
-                                                         out.command)
+        next_obs, world, _, term, trunc, _ = jax.vmap(env.step)(
+            jax.random.split(k_step, n), s.world, out.command)
         root = NodeTrace(jnp.ones((n,), bool), out.status, jnp.zeros((n,), jnp.int32),
                          out.trace)
         r = jax.vmap(reward_fn)(s.obs, next_obs, root).astype(jnp.float32)

@@ -35,6 +35,7 @@ from jaxbt.nodes import LearningNode, Node
 from train.envs.worlds import Pool, WorldEnv
 from train.io.checkpoint import describe_space, load_params, save_params
 from train.io.run import run_training
+from train.nodes.guard import guard_code, guard_names
 from train.nodes.learners import BoundLearner, NodeLearner, NodeLearnerError, NodeState
 from train.nodes.rewards import RewardFn
 from train.nodes.rollout import NodeSteps, RolloutCarry, TreeRollout
@@ -217,6 +218,7 @@ class TreeTrainer:
         if self.setup.mission_reward is None:
             mission.pop("episode_return")
         metrics["mission"] = mission
+        metrics["guard"] = guard_code(carry.world, stats.obs_finite, emitted)
         metrics["env_steps"] = env_steps
         state = TreeTrainerState(nodes, carry, state.pool, key, state.update_step + 1,
                                  env_steps)
@@ -224,6 +226,15 @@ class TreeTrainer:
 
     def update(self, state: TreeTrainerState) -> tuple[TreeTrainerState, dict]:
         return jax.lax.scan(self.update_once, state, None, length=self.config.updates_per_call)
+
+    def guard_names(self, state: TreeTrainerState) -> list[str]:
+        """What each value of the `guard` metric names (`train.nodes.guard`)."""
+        def emitted_of(s):
+            params = self.act_params(s.params)
+            return self.rollout.run(params, s.carry, s.pool, s.key)[1]
+
+        emitted, stats = jax.eval_shape(emitted_of, state)
+        return guard_names(state.carry.world, stats.obs_finite, emitted)
 
 
 def _iter_learning(root: Node) -> list[LearningNode]:
