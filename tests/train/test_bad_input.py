@@ -211,3 +211,15 @@ def test_a_nan_reward_in_the_replay_buffer_keeps_the_last_checkpoint_clean(tmp_p
     assert not non_finite_leaves(trainer_state)
     assert int(trainer_state.update_step) == CONFIG.num_updates
     assert int(trainer_state.nodes["Side"].buffer.size) > 0
+
+
+def test_atomic_writes_keep_the_file_mode(tmp_path):
+    """A resumed run rewrites metrics.csv atomically; the file keeps its mode (mkstemp's 0600
+    would otherwise replace it), and a new file gets what the umask gives a plain write."""
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    fresh = ck.write_atomic(tmp_path / "fresh.txt", b"y")
+    assert (fresh.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777)
+    os.chmod(fresh, 0o640)
+    ck.write_atomic(fresh, b"z")
+    assert (fresh.stat().st_mode & 0o777) == 0o640

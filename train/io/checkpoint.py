@@ -183,6 +183,7 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
     remove_orphans(path)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, _file_mode(path))  # mkstemp makes 0600; keep what a plain write gives
         with os.fdopen(fd, "wb") as handle:
             _write_all(handle, data)
             handle.flush()
@@ -193,6 +194,16 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
         raise
     _fsync_directory(path.parent)
     return path
+
+
+def _file_mode(path: Path) -> int:
+    """The mode of the file being replaced, or the one the umask gives a new file."""
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def remove_orphans(path: str | os.PathLike) -> list[Path]:
