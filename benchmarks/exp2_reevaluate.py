@@ -14,11 +14,12 @@ import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the repo's train/, not train.py
-from train.thesis import exp1 as ex
-from train.thesis import exp23 as e23
-from train.thesis import exp23_trees as t2
 from train.nodes.policies import import_policy
 from train.nodes.trainer import make_tree_trainer
+from train.thesis import exp2
+from train.thesis.arenas import exp2_worlds
+from train.thesis.budgets import Budget
+from train.thesis.rows import evaluate, fixed_row, setup
 
 
 def main() -> None:
@@ -28,21 +29,21 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=123)
     args = p.parse_args()
-    worlds = e23.exp2_worlds()
+    worlds = exp2_worlds()
     key = jax.random.key(args.seed)
-    budget = ex.Budget(eval_mode="as_trained", eval_episodes=args.episodes)
-    configs = {c.name: c for c in e23.configurations("exp2")}
+    budget = Budget(eval_mode="as_trained", eval_episodes=args.episodes)
+    configs = {c.name: c for c in exp2.configurations()}
     policies = {"DQN": Path(args.folder) / "checkpoints" / "dqn__control.jbt",
                 "DQN+turn": Path(args.folder) / "checkpoints" / "dqn_turn__control.jbt",
                 "DQN+reuse": Path(args.reuse)}
     results = {}
     for name, path in policies.items():
-        trainer = make_tree_trainer(e23._setup(configs[name].build(), worlds,
-                                               (t2.CONTROL_NODE,), budget))
-        params = {t2.CONTROL_NODE: import_policy(path, trainer, t2.CONTROL_NODE)}
-        results[name], _ = e23._evaluate(trainer, params, worlds, args.episodes, key, False,
+        trainer = make_tree_trainer(setup(configs[name].build(), worlds,
+                                               (exp2.CONTROL_NODE,), budget))
+        params = {exp2.CONTROL_NODE: import_policy(path, trainer, exp2.CONTROL_NODE)}
+        results[name], _ = evaluate(trainer, params, worlds, args.episodes, key, False,
                                          "as_trained")
-    results["Manual"] = e23.fixed_row(configs["Manual"], worlds, args.episodes, key,
+    results["Manual"] = fixed_row(configs["Manual"], worlds, args.episodes, key,
                                       typed=False).evaluation
     for name, ev in results.items():
         r = np.asarray(ev.reward)

@@ -3,7 +3,7 @@
 Protocol: each measurement runs T steps of a batch of worlds as one jitted `lax.scan` of
 `vmap(step)`; the commands (sims) or actions (Craftax) are drawn inside the scan from one key
 per step, the same way for every scenario. `<arena>_tree` (the three arenas) ticks the Figure 13
-tree (`jaxbt.examples.figure13`, compiled with `jaxbt.compile`) on each world's observation and
+tree (`train.thesis.exp1.figure13`, compiled with `jaxbt.compile`) on each world's observation and
 steps the world with its command (observe + tick + step). Craftax-Classic (symbolic observations) is
 stepped through its inner `step_env`, without the per-step auto-reset that regenerates a world
 for every env on every step (its faster mode), with uniform random actions.
@@ -175,7 +175,7 @@ def sims_random_run(params: Any, n: int, steps: int) -> Callable:
 def sims_tree_run(params: Any, n: int, steps: int, example_world: Any) -> Callable:
     """jit(worlds, key) -> worlds after `steps` ticks of Figure 13 driving each world."""
     import jaxbt
-    from jaxbt.examples import figure13
+    from train.thesis.exp1 import figure13
 
     example_obs = sims.observe(jax.tree.map(lambda a: a[0], example_world), params)
     bt = jaxbt.compile(figure13(), obs=example_obs, command=commands.noop())

@@ -29,9 +29,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import _report  # noqa: E402
 
+from sims import constants  # noqa: E402
+from sims.commands import KEEP  # noqa: E402
+
 SUCCESS, FAILURE, RUNNING = 1, 2, 3
-KEEP = -2
-IN_RANGE, SAFE = 3.5, 2.5
+IN_RANGE, SAFE = constants.REACH, constants.SAFE_DISTANCE
 OUTPUTS = ("status", "forward", "strafe", "attack", "look_at_enemy")
 
 
@@ -230,10 +232,11 @@ def zero_acc(batch: int):
 # ----------------------------------------------------------------------------- jaxbt variants
 def compile_figure13():
     import jaxbt
-    from jaxbt import examples
+    from sims import commands
+    from train.thesis.exp1 import figure13
+    from train.thesis.leaves import figure13_obs
 
-    return jaxbt.compile(examples.figure13(IN_RANGE, SAFE), obs=examples.figure13_obs(),
-                         command=examples.command_template())
+    return jaxbt.compile(figure13(IN_RANGE, SAFE), obs=figure13_obs(), command=commands.noop())
 
 
 def jaxbt_batched_tick(bt, batch: int, full_trace: bool):
@@ -383,9 +386,9 @@ def jax_runner(batched_tick, batch: int, ticks: int, state, full_trace: bool = F
     """A jitted scan over pre-generated obs; returns (XLA compile seconds, a thunk running it)."""
     import jax
 
-    from jaxbt import examples
+    from train.thesis.leaves import random_figure13_obs
 
-    obs_fn = obs_fn or examples.random_figure13_obs
+    obs_fn = obs_fn or random_figure13_obs
     obs = jax.jit(lambda k: jax.vmap(lambda kk: obs_fn(kk, batch))(
         jax.random.split(k, ticks)))(jax.random.key(3))
     acc = zero_acc(batch)
@@ -454,13 +457,13 @@ def bench_figure13(batches, quick: bool) -> dict[int, dict[str, float]]:
 def measure_generated(n: int, batch: int, ticks: int) -> dict[str, float]:
     """Compile time (jaxbt.compile, then XLA) and tick time of one generated tree."""
     import jaxbt
-    from jaxbt import examples
+    from sims import commands
 
     tree = generated_tree(n, seed=n)
     assert count_nodes(tree) == n
     start = time.perf_counter()
     example = {"x": np.zeros(GEN_FEATURES, np.float32)}
-    bt = jaxbt.compile(tree, obs=example, command=examples.command_template())
+    bt = jaxbt.compile(tree, obs=example, command=commands.noop())
     build_s = time.perf_counter() - start
     xla_s, thunk = jax_runner(jaxbt_batched_tick(bt, batch, False), batch, ticks,
                               init_states(bt, batch), obs_fn=generated_obs)

@@ -6,7 +6,7 @@ DQN settings (`train.thesis.exp1.dqn_fast_algorithm`; `--settings exp1` for Expe
 SB3: its DQN with its own defaults on one world, through a gymnasium Env that runs the same
 compiled tree with the node's choice as the action (the thesis's setup: Stable-Baselines
 driving the tree in Malmö, minus Minecraft). Both train in Experiment 1's arena
-(`train.thesis.exp1.exp1_worlds`), `--seeds` runs each (one at 4096 worlds).
+(`train.thesis.arenas.exp1_worlds`), `--seeds` runs each (one at 4096 worlds).
 
 Reported: environment steps (world ticks) per second of training, compilation excluded; and the
 median over seeds of the training wall time until the node's evaluation over 50 missions
@@ -91,13 +91,14 @@ def make_tree_gym_env(worlds: Any):
     import jax.numpy as jnp
 
     from jaxbt import action_space, flatten_observation, observation_space
-    from train.thesis import exp1_trees as tt
-    from train.nodes.rewards import fight_reward
+    from train.thesis import exp1 as ex
+    from train.thesis.leaves import compile_fight_tree
+    from train.thesis.rewards import fight_reward
 
-    tree_desc = tt.learning_tree("5 obs", "9 actions")
+    tree_desc = ex.learning_tree("5 obs", "9 actions")
     node = tree_desc.children[1]
-    given = {tt.FIGHT_NODE: lambda params, obs, mask, key: (params, {})}
-    tree = tt.compile_fight_tree(tree_desc, worlds.params, worlds.static, given)
+    given = {ex.FIGHT_NODE: lambda params, obs, mask, key: (params, {})}
+    tree = compile_fight_tree(tree_desc, worlds.params, worlds.static, given)
 
     def node_obs(obs):
         return flatten_observation(node, [f.fn(obs, None) for f in node.observation])
@@ -109,7 +110,7 @@ def make_tree_gym_env(worlds: Any):
 
     @jax.jit
     def step(key, world, obs, state, action):
-        out = tree.tick({tt.FIGHT_NODE: jnp.asarray(action, jnp.int32)}, state, obs, key)
+        out = tree.tick({ex.FIGHT_NODE: jnp.asarray(action, jnp.int32)}, state, obs, key)
         next_obs, world, _, term, trunc, _ = worlds.step(key, world, out.command)
         reward = fight_reward(obs, next_obs, None)
         return node_obs(next_obs), next_obs, world, out.state, reward, term, trunc
@@ -155,15 +156,15 @@ def run_sb3(worlds: Any, budget_s: float, check_every: int, manual: float,
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from train.thesis import exp1 as ex
-    from train.thesis import exp1_trees as tt
     from train.nodes.evaluate import make_evaluator
-    from train.nodes.rewards import fight_reward
+    from train.thesis import exp1 as ex
+    from train.thesis.leaves import compile_fight_tree
+    from train.thesis.rewards import fight_reward
 
     torch.set_num_threads(1)
     env = make_tree_gym_env(worlds)
-    eval_tree = tt.compile_fight_tree(tt.learning_tree("5 obs", "9 actions"), worlds.params,
-                                      worlds.static, {tt.FIGHT_NODE: mlp_policy()})
+    eval_tree = compile_fight_tree(ex.learning_tree("5 obs", "9 actions"), worlds.params,
+                                   worlds.static, {ex.FIGHT_NODE: mlp_policy()})
     evaluate = make_evaluator(eval_tree, worlds, fight_reward, EVAL_EPISODES)
 
     def eval_now(model: Any, seed: int) -> float:
@@ -171,7 +172,7 @@ def run_sb3(worlds: Any, budget_s: float, check_every: int, manual: float,
         weights = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
                    for m in layers]
         temperature = jnp.float32(ex.EXP1_TEMPERATURE)
-        reward, *_ = evaluate({tt.FIGHT_NODE: (weights, temperature)}, jax.random.key(seed + 7))
+        reward, *_ = evaluate({ex.FIGHT_NODE: (weights, temperature)}, jax.random.key(seed + 7))
         return float(np.mean(np.asarray(reward)))
 
     class EvalUntilBeat(BaseCallback):
@@ -242,14 +243,16 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
     `total_steps`."""
     import jax
 
-    from train.thesis import exp1 as ex
     from train.nodes.evaluate import make_evaluator
-    from train.nodes.rewards import fight_reward
-    from train.thesis.exp1_trees import FIGHT_NODE
+    from train.nodes.trainer import make_tree_trainer
+    from train.thesis import exp1 as ex
+    from train.thesis.budgets import replace_budget
+    from train.thesis.exp1 import FIGHT_NODE
+    from train.thesis.rewards import fight_reward
 
     per_call_updates = 1 if settings == "fast" else 8
-    budget = ex.replace_budget("full", total_steps=total_steps, num_worlds=num_worlds,
-                               pool_size=min(num_worlds, 1024), updates_per_call=per_call_updates)
+    budget = replace_budget("full", total_steps=total_steps, num_worlds=num_worlds,
+                            pool_size=min(num_worlds, 1024), updates_per_call=per_call_updates)
     setup = ex.learning_setup(ex.configuration("DQN 5 obs"), budget, worlds, settings)
     if replay_ratio is not None:
         learner = setup.learners[FIGHT_NODE]
@@ -257,7 +260,7 @@ def run_jaxbt(worlds: Any, num_worlds: int, total_steps: int, min_calls: int, ma
         algorithm = learner.algorithm.replace(gradient_steps=ex.replay_gradient_steps(
             replay_ratio, chunk, learner.algorithm.batch_size))
         setup = replace(setup, learners={FIGHT_NODE: replace(learner, algorithm=algorithm)})
-    trainer = ex.make_tree_trainer(setup)
+    trainer = make_tree_trainer(setup)
     start = time.perf_counter()
     init = jax.jit(trainer.init)
     state = init(jax.random.key(seeds[0]))
@@ -342,9 +345,9 @@ def main() -> None:
 
     import jax
 
-    from train.thesis import exp1 as ex
+    from train.thesis.arenas import exp1_worlds
 
-    worlds = ex.exp1_worlds()
+    worlds = exp1_worlds()
     seeds = list(range(args.seed, args.seed + max(args.seeds, 1)))
     # per worlds: the run's total ticks (the exploration schedule; a run stops at its first
     # beat), the calls it runs at least (for steps/s) and its seeds

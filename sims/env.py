@@ -10,9 +10,11 @@ choices, each a frozen value:
 - an action set (`DiscreteActions` / `MultiDiscreteActions`) turning an action into a command dict;
   the default is Experiment 1's Discrete(9), `FIGHT_ACTIONS`;
 - an observation (`VectorObservation`) flattening the observation dict into a float32 vector with
-  declared bounds; the default is `FIGHT_OBSERVATION` (documented below), and
-  `THESIS_OBSERVATIONS` holds the thesis's Table 1 observation configurations;
-- a reward function of the observation dict after the step; the default is Table 2, `fight_reward`.
+  declared bounds; the default is `FIGHT_OBSERVATION` (documented below);
+- a reward function of the observation dict after the step; the default is Table 2, `fight_reward`
+  (its weights, `FightRewardWeights`, are the one definition `train.thesis.rewards` uses too).
+
+The thesis's observation and action sets (Tables 1 and 3) live in `train.thesis.spaces`.
 
 terminated: the mission ended by an event (the enemy's death, the agent's death, the house built);
 truncated: it ended at the time limit (`params.time_limit` ticks) without such an event.
@@ -136,32 +138,6 @@ FIGHT_ACTIONS = DiscreteActions.of(
 )
 """Experiment 1's Discrete(9) action space (trees.md), in the thesis's order."""
 
-FIGHT_MULTI_ACTIONS = MultiDiscreteActions.of(
-    [
-        [("forward", {"forward": 1}), ("stop", {"forward": 0}), ("backward", {"forward": -1})],
-        [("left", {"strafe": -1}), ("stop", {"strafe": 0}), ("right", {"strafe": 1})],
-        [
-            ("start attack", {"attack": 1}),
-            ("no-op", {}),
-            ("stop attack", {"attack": 0}),
-            ("target enemy", {"look_at_enemy": True}),
-        ],
-    ]
-)
-"""The thesis's 'PPO multi' MultiDiscrete([3, 3, 4]) action space."""
-
-FIGHT_8MOVE_ACTIONS = DiscreteActions.of(
-    [(f"move {d}", commands.move(d)) for d in commands.COMPASS]
-    + [
-        ("stop move", commands.stop_move()),
-        ("target enemy", commands.target_enemy()),
-        ("start attack", commands.start_attack()),
-        ("stop attack", commands.stop_attack()),
-    ]
-)
-"""The thesis's 'DQN 8 move' Discrete(12): 8 compass moves, stop, target, start/stop attack."""
-
-
 # ----------------------------------------------------------------------------- observations
 @dataclass(frozen=True)
 class Feature:
@@ -208,14 +184,12 @@ def _f(key: str, scale: float = 1.0) -> Callable[[Obs], jax.Array]:
     return lambda obs: jnp.asarray(obs[key], jnp.float32) / scale
 
 
-IN_RANGE = constants.REACH  # `enemy in range?`: distance < 3.5 (trees.md)
-SAFE_DISTANCE = 2.5  # `safe distance?`: distance > 2.5 (trees.md)
 DISTANCE_SCALE = 10.0  # the thesis's starting distance: 1.0 in the scaled vector
 
 _CONDITIONS = (
     Feature("enemy targeted?", _f("enemy_targeted"), 0.0, 1.0),
-    Feature("enemy in range?", lambda o: o["enemy_distance"] < IN_RANGE, 0.0, 1.0),
-    Feature("safe distance?", lambda o: o["enemy_distance"] > SAFE_DISTANCE, 0.0, 1.0),
+    Feature("enemy in range?", lambda o: o["enemy_distance"] < constants.REACH, 0.0, 1.0),
+    Feature("safe distance?", lambda o: o["enemy_distance"] > constants.SAFE_DISTANCE, 0.0, 1.0),
 )
 _STATES = (
     Feature("forward state", _f("forward_state"), -1.0, 1.0),
@@ -244,26 +218,38 @@ conditions `enemy targeted?`, `enemy in range?` (< 3.5), `safe distance?` (> 2.5
 (0/1 each), forward and strafe settings (-1/0/1), attack setting (0/1), health / 20, enemy health
 / 20, enemy type (0 skeleton, 1 zombie, 2 creeper), on ground (0/1)."""
 
-THESIS_OBSERVATIONS = {
-    "conditions": VectorObservation(_CONDITIONS),
-    "5 obs": VectorObservation(_CONDITIONS + _STATES),
-    "continuous": VectorObservation((_DISTANCE,)),
-    "4 obs continuous": VectorObservation((_DISTANCE, _CONDITIONS[0]) + _STATES),
-}
-"""Table 1's observation configurations (trees.md, Experiment 1)."""
-
-
 # ----------------------------------------------------------------------------- rewards
+@dataclass(frozen=True)
+class FightRewardWeights:
+    """Table 2 (Experiment 1): `step` per step, `dealt` x damage dealt, `kill` on the enemy's
+    death, `taken` x damage taken, `death` on the agent's death, all read from the observation
+    after the step (`damage_dealt`, `enemy_killed`, `damage_taken`, `agent_died`)."""
+
+    step: float = -0.1
+    dealt: float = 10.0
+    kill: float = 1000.0
+    taken: float = -10.0
+    death: float = -1000.0
+
+    def of(self, obs: Obs) -> jax.Array:
+        """The reward of one step, from the observation dict after it."""
+        f32 = jnp.float32
+        return (
+            self.step
+            + self.dealt * jnp.asarray(obs["damage_dealt"], f32)
+            + self.kill * jnp.asarray(obs["enemy_killed"], f32)
+            + self.taken * jnp.asarray(obs["damage_taken"], f32)
+            + self.death * jnp.asarray(obs["agent_died"], f32)
+        ).astype(f32)
+
+
+FIGHT_REWARD = FightRewardWeights()
+"""Table 2 with the thesis's numbers."""
+
+
 def fight_reward(obs: Obs) -> jax.Array:
-    """Table 2: -0.1 per step, +10 x damage dealt, +1000 on the enemy's death, -10 x damage taken,
-    -1000 on the agent's death (all read from the observation after the step)."""
-    return (
-        -0.1
-        + 10.0 * obs["damage_dealt"]
-        + 1000.0 * obs["enemy_killed"]
-        - 10.0 * obs["damage_taken"]
-        - 1000.0 * obs["agent_died"]
-    ).astype(jnp.float32)
+    """Table 2 (`FIGHT_REWARD`) of the observation dict after a step."""
+    return FIGHT_REWARD.of(obs)
 
 
 # ----------------------------------------------------------------------------- the env

@@ -23,7 +23,7 @@ DEMO_CONFIGS = ("DQN 5 obs", "Manual", "Random")
 
 
 def _budget(args: argparse.Namespace, default: str) -> Any:
-    from train.thesis import exp1 as ex
+    from train.thesis.budgets import replace_budget
 
     name = "quick" if getattr(args, "quick", False) else (args.budget or default)
     changes = {}
@@ -36,7 +36,7 @@ def _budget(args: argparse.Namespace, default: str) -> Any:
         changes["eval_episodes"] = args.episodes
     if getattr(args, "eval_mode", None) is not None:
         changes["eval_mode"] = args.eval_mode
-    return ex.replace_budget(name, **changes)
+    return replace_budget(name, **changes)
 
 
 def _overrides(args: argparse.Namespace) -> dict | None:
@@ -88,17 +88,19 @@ def demo_tree_only(args: argparse.Namespace) -> int:
     import numpy as np
 
     import jaxbt
-    from jaxbt import display, examples
+    from jaxbt import display
+    from sims import commands
+    from train.thesis.exp1 import figure13
+    from train.thesis.leaves import figure13_obs, random_figure13_obs
 
-    tree = examples.figure13()
-    bt = jaxbt.compile(tree, obs=examples.figure13_obs(), command=examples.command_template(),
-                       name="figure13")
+    tree = figure13()
+    bt = jaxbt.compile(tree, obs=figure13_obs(), command=commands.noop(), name="figure13")
     B, T = args.worlds or 4096, args.ticks
     tick = jax.vmap(bt.tick, in_axes=(None, 0, 0, 0))
 
     def step(state, key):
         k_obs, k_tick = jax.random.split(key)
-        obs = examples.random_figure13_obs(k_obs, B)
+        obs = random_figure13_obs(k_obs, B)
         out = tick({}, state, obs, jax.random.split(k_tick, B))
         return out.state, (out.status, out.trace.status)
 
@@ -163,34 +165,12 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     _print_table(rows)
     print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
           "box_*.png, checkpoints/)")
-    if args.write_benchmarks:
-        _write_benchmarks_section(args.name, out, rows)
     return 0
 
 
-def _write_benchmarks_section(name: str, out: Path, rows: list[dict[str, Any]]) -> None:
-    """Put the table and its comparison with the thesis into BENCHMARKS.md (section `name`)."""
-    import importlib.util
-
-    from train.thesis import exp1 as ex
-    from train.thesis.report import ordering_markdown, table_markdown
-
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "_report.py"
-    spec = importlib.util.spec_from_file_location("_report", path)
-    report = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(report)
-    meta = json.loads((out / "table.json").read_text())
-    md = (f"## Experiment 1 (Table 3), `{meta.get('command')}`\n\n"
-          f"Arena `skeleton_arena` with overrides `{meta.get('overrides')}`; budget "
-          f"`{meta.get('budget')}`.\n\n" + table_markdown(rows) + "\n"
-          + ordering_markdown(rows, ex.THESIS_MEAN_REWARD))
-    report.write_section(name, md)
-    print(f"wrote the {name} section of {report.BENCHMARKS_MD}")
-
-
 def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
-    """Experiments 2 and 3 (`train.thesis.exp23`)."""
-    from train.thesis import exp23 as ex23
+    """Experiments 2 and 3 (`train.thesis.exp2`, `train.thesis.exp3`)."""
+    from train.thesis import exp2, exp3
 
     budget = _budget(args, "full")
     out = Path(args.out) if args.out else Path("results") / args.name
@@ -198,15 +178,14 @@ def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> in
     common = dict(budget=budget, configs=configs, seed=args.seed,
                   progress=not args.no_progress, command=_command_line(argv))
     if args.name == "exp2":
-        rows = ex23.run_exp2(out, checkpoint=args.checkpoint, **common)
+        rows = exp2.run_exp2(out, checkpoint=args.checkpoint, **common)
+        claims = exp2.claims_markdown(rows)
     else:
-        rows = ex23.run_exp3(out, **common)
+        rows = exp3.run_exp3(out, **common)
+        claims = exp3.claims_markdown(rows)
     print()
     _print_table(rows)
-    print(ex23.claims_markdown(args.name, rows))
-    if args.write_benchmarks:
-        ex23.write_benchmarks_section(args.name, out)
-        print(f"wrote the {args.name} section of BENCHMARKS.md")
+    print(claims)
     print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
           "box_*.png, checkpoints/" + (", per_type.md/json, box_by_type_*.png)"
                                        if args.name == "exp3" else ")"))
@@ -217,6 +196,7 @@ def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     import jax
 
     from train.thesis import exp1 as ex
+    from train.thesis.arenas import exp1_worlds
 
     del argv
     fixed = [n for n, on in (("Manual", args.manual), ("Random", args.random),
@@ -228,12 +208,12 @@ def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     key = jax.random.key(args.seed)
     if fixed:
         config = ex.configuration(fixed[0])
-        result = ex.evaluate_fixed(config, ex.exp1_worlds(_overrides(args)), args.episodes or 50,
+        result = ex.evaluate_fixed(config, exp1_worlds(_overrides(args)), args.episodes or 50,
                                    key)
         row = ex.ConfigurationResult(config, result).row()
     else:
         config, trainer, params = ex.load_policy(args.checkpoint)
-        result = ex.evaluate_policy(trainer, {ex.tt.FIGHT_NODE: params}, args.episodes or 50,
+        result = ex.evaluate_policy(trainer, {ex.FIGHT_NODE: params}, args.episodes or 50,
                                     key, args.eval_mode)
         row = ex.ConfigurationResult(config, result).row()
     _print_table([row])
@@ -289,8 +269,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="results folder (results/<name>)")
     p.add_argument("--quick", action="store_true", help="the quick budget")
     p.add_argument("--only", default=None, help="comma-separated configuration names")
-    p.add_argument("--write-benchmarks", action="store_true",
-                   help="also write the table into BENCHMARKS.md (section 'exp1')")
     _budget_options(p, "full")
     p.set_defaults(run=cmd_experiment)
 
@@ -319,7 +297,7 @@ def _positive(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `jaxbt` script."""
-    from train.thesis.exp1 import ExperimentError
+    from train.thesis.budgets import ExperimentError
 
     args = build_parser().parse_args(argv)
     try:

@@ -14,6 +14,16 @@ import pytest
 import jaxbt
 from jaxbt import display, examples
 from jaxbt.status import FAILURE, INVALID, RUNNING, SUCCESS
+from sims import commands
+from train.thesis.exp1 import figure13
+from train.thesis.leaves import (
+    IN_RANGE,
+    SAFE_DISTANCE,
+    fight_actions,
+    fight_conditions,
+    figure13_obs,
+    random_figure13_obs,
+)
 
 BATCH = 64
 
@@ -21,10 +31,10 @@ BATCH = 64
 @pytest.fixture(scope="module")
 def fight():
     """Figure 13 compiled, with one jitted vmapped tick over a random batch."""
-    bt = jaxbt.compile(examples.figure13(), obs=examples.figure13_obs(),
-                       command=examples.command_template())
+    bt = jaxbt.compile(figure13(), obs=figure13_obs(),
+                       command=commands.noop())
     tick = jax.jit(jax.vmap(bt.tick, in_axes=(None, 0, 0, 0)))
-    obs = examples.random_figure13_obs(jax.random.key(0), BATCH)
+    obs = random_figure13_obs(jax.random.key(0), BATCH)
     states = jax.vmap(bt.init)(jax.random.split(jax.random.key(1), BATCH))
     out = tick({}, states, obs, jax.random.split(jax.random.key(2), BATCH))
     return bt, obs, out
@@ -36,7 +46,7 @@ def one_world(close: bool, distance: float, targeted: bool) -> dict:
 
 
 def test_text_has_one_line_per_node_indented_by_depth():
-    tree = examples.figure13()
+    tree = figure13()
     rows = display.rows(tree)
     lines = display.text(tree).split("\n")
     assert len(lines) == len(rows) == len(jaxbt.iter_nodes(tree))
@@ -47,8 +57,8 @@ def test_text_has_one_line_per_node_indented_by_depth():
 
 
 def test_labels_use_the_thesis_symbols():
-    c = examples.fight_conditions()
-    a = examples.fight_actions()
+    c = fight_conditions()
+    a = fight_actions()
     assert display.label(jaxbt.Sequence([a["stop move"]])) == "→"
     assert display.label(jaxbt.Sequence([a["stop move"]], name="fight")) == "→ fight"
     assert display.label(jaxbt.Fallback([a["stop move"]], memory=True)) == "?ᴹ"
@@ -66,8 +76,8 @@ def test_labels_use_the_thesis_symbols():
 
 
 def test_ascii_text_is_ascii():
-    tree = jaxbt.Sequence([jaxbt.Inverter(examples.fight_conditions()["enemy close?"]),
-                           jaxbt.Parallel([examples.fight_actions()["move left"]])])
+    tree = jaxbt.Sequence([jaxbt.Inverter(fight_conditions()["enemy close?"]),
+                           jaxbt.Parallel([fight_actions()["move left"]])])
     assert display.text(tree, charset="ascii").isascii()
     with pytest.raises(ValueError, match="charset"):
         display.text(tree, charset="latin")
@@ -104,7 +114,7 @@ def test_summary_fractions_match_the_observations(fight):
     assert rows["root"]["ticked"] == 1.0
     assert rows["root/0:enemy close?"]["success"] == pytest.approx(close.mean())
     assert rows["root/1:Fallback"]["ticked"] == pytest.approx(close.mean())
-    reached_attack = close & (dist < examples.IN_RANGE) & (dist > examples.SAFE_DISTANCE)
+    reached_attack = close & (dist < IN_RANGE) & (dist > SAFE_DISTANCE)
     assert rows["root/6:start attack"]["ticked"] == pytest.approx(reached_attack.mean())
     assert rows["root"]["success"] == pytest.approx(reached_attack.sum() / BATCH)
     table = display.summary(bt, out.trace)
@@ -148,11 +158,37 @@ def test_render_png_and_svg(fight):
     assert display.show(bt, out.trace, 0)._repr_png_() == png
 
 
-def test_render_names_the_missing_program(monkeypatch):
+def test_render_without_dot_draws_with_matplotlib(monkeypatch):
+    """With `dot` hidden, render draws the tree itself: one box per node, filled by status."""
     monkeypatch.setattr(display.shutil, "which", lambda name: None)
-    with pytest.raises(display.DotNotFoundError, match="'dot'.*graphviz"):
-        display.render(examples.figure13())
-    picture = display.show(examples.figure13())
-    assert picture._repr_png_() is None and repr(picture) == display.text(examples.figure13())
+    tree = examples.bottle_back_chained()
+    bt = jaxbt.compile(tree, obs=examples.bottle_obs(),
+                       command=examples.symbolic_command(examples.BOTTLE_EFFECTS))
+    obs = examples.random_bottle_obs(jax.random.key(0), 16)
+    out = jax.vmap(lambda o: bt.tick(None, bt.init(), o))(obs)
+    png = display.render(bt, out.trace, 0)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    svg = display.render(bt, out.trace, 0, fmt="svg", title="fight").decode()
+    assert "<svg" in svg
+    codes = display.statuses(bt, out.trace, 0)
+    for code in set(codes.tolist()):
+        assert display._FILL[code] in svg, f"no box coloured for status {code}"
+    plain = display.render(bt, fmt="svg").decode()
+    assert display._FILL[1] not in plain and "#ffffff" in plain
+    assert display.show(bt, out.trace, 0)._repr_png_()[:4] == b"\x89PNG"
     with pytest.raises(ValueError, match="fmt"):
-        display.render(examples.figure13(), fmt="gif")
+        display.render(tree, fmt="gif")
+
+
+def test_drawing_layout_centres_parents_over_their_children():
+    from jaxbt import draw
+
+    tree = examples.bottle_back_chained()
+    pos = draw.positions(tree)
+    all_rows = display.rows(tree)
+    leaves = [p for r, p in zip(all_rows, pos, strict=True) if not r.node.children]
+    assert [x for x, _ in leaves] == list(range(len(leaves)))
+    for r, (x, d) in zip(all_rows, pos, strict=True):
+        kids = [pos[c.index] for c in all_rows if c.parent == r.index]
+        if kids:
+            assert x == (kids[0][0] + kids[-1][0]) / 2 and all(k[1] == d + 1 for k in kids)

@@ -13,9 +13,7 @@ from sims import commands
 from sims.commands import KEEP
 from sims.env import (
     FIGHT_ACTIONS,
-    FIGHT_MULTI_ACTIONS,
     FIGHT_OBSERVATION,
-    THESIS_OBSERVATIONS,
     ActionError,
     DiscreteActions,
     MultiDiscreteActions,
@@ -25,6 +23,21 @@ from sims.env import (
     jit_reset,
     jit_step,
 )
+
+FIGHT_MULTI_ACTIONS = MultiDiscreteActions.of(
+    [
+        [("forward", {"forward": 1}), ("stop", {"forward": 0}), ("backward", {"forward": -1})],
+        [("left", {"strafe": -1}), ("stop", {"strafe": 0}), ("right", {"strafe": 1})],
+        [
+            ("start attack", {"attack": 1}),
+            ("no-op", {}),
+            ("stop attack", {"attack": 0}),
+            ("target enemy", {"look_at_enemy": True}),
+        ],
+    ]
+)
+"""A MultiDiscrete([3, 3, 4]) action set (the thesis's 'multi' groups; Table 3 itself is
+`train.thesis.spaces`)."""
 
 TARGET = FIGHT_ACTIONS.names.index("target enemy")
 ATTACK = FIGHT_ACTIONS.names.index("start attack")
@@ -106,12 +119,6 @@ def test_observation_vector_matches_the_dict(env, start):
     assert by_name["enemy in range?"] == float(d["enemy_distance"] < 3.5)
     assert by_name["safe distance?"] == float(d["enemy_distance"] > 2.5)
     assert by_name["forward state"] == float(d["forward_state"])
-    # the thesis configurations pick their entries out of the same dict
-    five = THESIS_OBSERVATIONS["5 obs"](d)
-    assert five.shape == (5,)
-    np.testing.assert_allclose(five, [by_name["enemy targeted?"], by_name["enemy in range?"],
-                                      by_name["safe distance?"], by_name["forward state"],
-                                      by_name["strafe state"]])
 
 
 def test_step_applies_the_action_and_stays_in_space(env, start):

@@ -200,7 +200,7 @@ def test_a_nan_reward_in_the_replay_buffer_keeps_the_last_checkpoint_clean(tmp_p
                                  {"Side": NodeLearner(SMALL_DQN, reward)}, CONFIG)
 
     key = jax.random.key(1)
-    with pytest.raises(NonFiniteError, match=r"tree/node/Side/reward became nan/inf at update 2"
+    with pytest.raises(NonFiniteError, match=r"tree/Side/reward became nan/inf at update 2"
                        r".*\(update 1\) is left untouched"):
         train_tree(setup_with(reward_nan_late), key, checkpoint_dir=tmp_path, progress=False)
     saved = checkpoint_path(tmp_path)

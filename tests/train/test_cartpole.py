@@ -6,8 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train.algos import dqn
-from train.algos import ppo
+from train.algos import dqn, ppo
 from train.envs.gymnax import make_gymnax
 
 ENV, ENV_PARAMS = make_gymnax("CartPole-v1")

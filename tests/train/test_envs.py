@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from train.algos.probes import Truncated
 from train.envs.batch import EnvBatch, evaluate_policy
 from train.envs.gymnax import GymnaxEnv, make_gymnax
-from train.algos.probes import Truncated
 
 
 def test_gymnax_adapter_matches_gymnax_step_and_splits_truncation():

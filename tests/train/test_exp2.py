@@ -14,11 +14,15 @@ from _fight_obs import batch_obs
 import sims
 from jaxbt import compile as compile_tree
 from jaxbt.learning import action_space, observation_space
+from sims.commands import COMPASS
 from train.thesis import exp1 as ex
-from train.thesis import exp23 as ex23
-from train.thesis import exp1_trees as tt
-from train.thesis import exp23_trees as t2
-from train.nodes.rewards import fight_reward
+from train.thesis import exp2
+from train.thesis.arenas import exp2_worlds
+from train.thesis.budgets import ExperimentError, budget_of
+from train.thesis.leaves import move_with_jump, turn_towards_enemy
+from train.thesis.rewards import fight_reward
+from train.thesis.rows import EXPERIMENT1_DQN, NodeTraining
+from train.thesis.rows import setup as tree_setup
 
 
 def _tick(node, obs):
@@ -31,18 +35,18 @@ def _tick(node, obs):
 
 
 def test_registry_is_table_4_plus_random():
-    assert [c.name for c in ex23.EXP2] == ["DQN", "DQN+turn", "DQN+reuse", "DQN+reuse+turn",
+    assert [c.name for c in exp2.EXP2] == ["DQN", "DQN+turn", "DQN+reuse", "DQN+reuse+turn",
                                            "Manual", "Random"]
-    assert ex23.configurations("exp2", ["dqn+reuse"])[0].kind == "reuse"
-    with pytest.raises(ex.ExperimentError, match="unknown configuration 'PPO'"):
-        ex23.configurations("exp2", ["PPO"])
+    assert exp2.configurations(["dqn+reuse"])[0].kind == "reuse"
+    with pytest.raises(ExperimentError, match="unknown configuration 'PPO'"):
+        exp2.configurations(["PPO"])
 
 
 @pytest.mark.parametrize("direction", ["N", "E", "SW"])
 def test_move_with_jump_jumps_exactly_when_blocked(direction):
     obs = batch_obs(jax.random.key(1), 256)
-    out = _tick(t2.move_with_jump(direction), obs)
-    i = tt.COMPASS.index(direction)
+    out = _tick(move_with_jump(direction), obs)
+    i = COMPASS.index(direction)
     blocked = np.asarray(obs["blocked"])[:, i]
     np.testing.assert_array_equal(np.asarray(out.command["jump"]), blocked)
     f, s = {"N": (1, 0), "E": (0, 1), "SW": (-1, -1)}[direction]
@@ -52,13 +56,13 @@ def test_move_with_jump_jumps_exactly_when_blocked(direction):
 
 
 def test_control_node_has_the_8_move_stop_spaces_so_its_policy_fits():
-    fight = tt.learning_tree("5 obs", "8 move stop").children[1]
+    fight = ex.learning_tree("5 obs", "8 move stop").children[1]
     for turn in (False, True):
-        control = t2.control_node(turn)
+        control = exp2.control_node(turn)
         assert observation_space(control) == observation_space(fight)
         assert action_space(control) == action_space(fight)
         moves = [c.name for c in control.children[:8]]
-        assert moves == [f"Move with jump: {d}" for d in tt.COMPASS]
+        assert moves == [f"Move with jump: {d}" for d in COMPASS]
         names = [c.name for c in control.children[8:]]
         assert names[0] == "stop move" and names[2:] == ["start attack (1 tick)",
                                                           "stop attack (1 tick)"]
@@ -67,7 +71,7 @@ def test_control_node_has_the_8_move_stop_spaces_so_its_policy_fits():
 
 def test_turn_branch_turns_until_targeted():
     obs = batch_obs(jax.random.key(2), 256)
-    out = _tick(t2.turn_towards_enemy(stop_motion=True), obs)
+    out = _tick(turn_towards_enemy(stop_motion=True), obs)
     targeted = np.asarray(obs["enemy_targeted"])
     np.testing.assert_array_equal(np.asarray(out.command["turn_to_enemy"]), ~targeted)
     from jaxbt import RUNNING, SUCCESS
@@ -78,7 +82,7 @@ def test_manual_tree_jumps_while_approaching_a_blocked_way():
     obs = batch_obs(jax.random.key(3), 512)
     obs["enemy_close"] = jnp.ones(512, bool)
     obs["enemy_targeted"] = jnp.ones(512, bool)
-    out = _tick(t2.manual_tree2(), obs)
+    out = _tick(exp2.manual_tree2(), obs)
     far = np.asarray(obs["enemy_distance"]) >= 3.5
     blocked_n = np.asarray(obs["blocked"])[:, 0]
     jump = np.asarray(out.command["jump"])
@@ -92,7 +96,7 @@ def test_claims_compare_reuse_to_random_and_new_and_control_to_manual():
              "training_steps": 10 if n.startswith("DQN") else 0}
             for n, m in (("DQN", 900.0), ("DQN+reuse", 800.0), ("Manual", 850.0),
                          ("Random", -200.0))]
-    md = ex23.claims_markdown("exp2", rows)
+    md = exp2.claims_markdown(rows)
     assert "DQN+reuse: 800.0 against Random -200.0 and the newly trained DQN 900.0" in md
     assert "DQN reaches Manual's mean reward (900.0 vs 850.0)" in md
     assert "| DQN | 900.0 | 1 | 1912.3 |" in md
@@ -100,9 +104,9 @@ def test_claims_compare_reuse_to_random_and_new_and_control_to_manual():
 
 @pytest.mark.slow
 def test_run_exp2_tiny_writes_a_valid_table(tmp_path):
-    rows = ex23.run_exp2(tmp_path, "tiny", progress=False)
+    rows = exp2.run_exp2(tmp_path, "tiny", progress=False)
     table = json.loads((tmp_path / "table.json").read_text())
-    assert [r["configuration"] for r in table["rows"]] == [c.name for c in ex23.EXP2]
+    assert [r["configuration"] for r in table["rows"]] == [c.name for c in exp2.EXP2]
     for r in table["rows"]:
         for m in ("reward", "health", "steps"):
             assert r[m]["min"] <= r[m]["mean"] <= r[m]["max"]
@@ -127,8 +131,10 @@ def test_cli_routes_exp2_and_exp3_to_their_runners(monkeypatch, tmp_path, capsys
             return [row]
         return run
 
-    monkeypatch.setattr(ex23, "run_exp2", fake("exp2"))
-    monkeypatch.setattr(ex23, "run_exp3", fake("exp3"))
+    from train.thesis import exp3
+
+    monkeypatch.setattr(exp2, "run_exp2", fake("exp2"))
+    monkeypatch.setattr(exp3, "run_exp3", fake("exp3"))
     assert cli.main(["experiment", "exp2", "--budget", "tiny", "--out", str(tmp_path),
                      "--checkpoint", "p.jbt", "--only", "Manual"]) == 0
     assert cli.main(["experiment", "exp3", "--steps", "8192", "--out", str(tmp_path)]) == 0
@@ -137,17 +143,17 @@ def test_cli_routes_exp2_and_exp3_to_their_runners(monkeypatch, tmp_path, capsys
 
 
 def test_node_training_scales_table_2_and_keeps_experiment_1s_dqn_otherwise():
-    training = ex23.NodeTraining(reward_scale=0.01, gradient_steps=12, exploration_fraction=0.4)
-    budget = ex.budget_of("tiny")
+    training = NodeTraining(reward_scale=0.01, gradient_steps=12, exploration_fraction=0.4)
+    budget = budget_of("tiny")
     learner, base = training.learner(budget), ex.dqn_algorithm(budget)
     assert learner.reward is fight_reward and learner.reward_scale == 0.01
     alg = learner.algorithm
     assert (alg.gradient_steps, alg.exploration_fraction) == (12, 0.4)
     assert alg.replace(gradient_steps=base.gradient_steps,
                        exploration_fraction=base.exploration_fraction) == base
-    setup = ex23._setup(t2.control_tree(), ex23.exp2_worlds(), [t2.CONTROL_NODE], budget,
-                        training)
-    assert setup.learners[t2.CONTROL_NODE].reward_scale == 0.01
-    assert ex23.EXPERIMENT1_DQN.learner(budget).reward_scale == 1.0
-    with pytest.raises(ex.ExperimentError, match="reward_scale"):
-        ex23.NodeTraining(reward_scale=0.0)
+    setup = tree_setup(exp2.control_tree(), exp2_worlds(), [exp2.CONTROL_NODE], budget,
+                       training)
+    assert setup.learners[exp2.CONTROL_NODE].reward_scale == 0.01
+    assert EXPERIMENT1_DQN.learner(budget).reward_scale == 1.0
+    with pytest.raises(ExperimentError, match="reward_scale"):
+        NodeTraining(reward_scale=0.0)

@@ -13,21 +13,22 @@ import pytest
 from _fight_obs import batch_obs, fake_fight_world
 
 from jaxbt.learning import observation_space
-from train.thesis import exp1 as ex
-from train.thesis import exp23 as ex23
-from train.nodes import policies as pol
-from train.thesis import exp1_trees as tt
-from train.thesis import exp23_trees as t2
-from train.nodes.evaluate import EvalResult
 from train.envs.typed import TypedWorlds, inverse_length_weights, rotation_types
-from train.nodes.policies import learning_nodes
-from train.nodes.rewards import fight_reward
 from train.envs.worlds import Pool
+from train.nodes import policies as pol
+from train.nodes.evaluate import EvalResult
 from train.nodes.learners import NodeLearner
+from train.nodes.policies import learning_nodes
 from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.thesis import exp1 as ex
+from train.thesis import exp2, exp3
+from train.thesis.budgets import ExperimentError, budget_of
+from train.thesis.leaves import ENEMY_TYPES, ThesisTreeError
+from train.thesis.rewards import fight_reward
+from train.thesis.rows import TreeConfiguration, TreeResult
 
 WORLD = fake_fight_world()
-DQN = ex.dqn_algorithm(ex.budget_of("tiny")).replace(widths=(16,), learning_starts=16,
+DQN = ex.dqn_algorithm(budget_of("tiny")).replace(widths=(16,), learning_starts=16,
                                                      batch_size=32)
 CONFIG = TreeConfig(num_worlds=8, rollout_steps=4, total_steps=8 * 4 * 4, updates_per_call=4,
                     pool_size=8)
@@ -78,7 +79,7 @@ def _result(name, kind, tree, health_by_type, params=None):
     health = np.asarray([health_by_type[t] for t in types], np.float64)
     ev = EvalResult(reward=health * 10, health=health, steps=np.arange(9) + 1,
                     terminated=np.ones(9, bool))
-    return ex23.TreeResult(ex23.TreeConfiguration(name, kind, tree), ev, params=params,
+    return TreeResult(TreeConfiguration(name, kind, tree), ev, params=params,
                            types=types)
 
 
@@ -88,8 +89,8 @@ def test_per_type_rows_split_the_missions_by_enemy():
     assert per["zombie"]["health"]["mean"] == 10.0
     assert per["skeleton"]["steps"] == {"max": 7.0, "min": 1.0, "mean": 4.0}
     row = r.row()
-    assert set(row["per_type"]) == set(t2.ENEMY_TYPES)
-    md = ex23.per_type_markdown([r])
+    assert set(row["per_type"]) == set(ENEMY_TYPES)
+    md = exp3.per_type_markdown([r])
     assert md.count("| 3 types |") == 3 and "**creeper: evaluation missions**" in md
 
 
@@ -107,31 +108,31 @@ def _results():
 
 def test_combined_picks_per_type_among_all_trained_configurations():
     results = _results()
-    sk = ex23.best_policy(results, "skeleton")
+    sk = exp3.best_policy(results, "skeleton")
     # 2 types and No type info tie on health 9; 2 types' reward (90) ties too: the first wins
     assert (sk.configuration, sk.node, sk.params, sk.observes_type) == (
         "2 types", "Control skeleton zombie", "2sz", False)
-    zo = ex23.best_policy(results, "zombie")
+    zo = exp3.best_policy(results, "zombie")
     assert (zo.configuration, zo.node, zo.params, zo.observes_type) == (
         "Observation", "Control", "o", True)
     assert zo.health == 12.0 and zo.reward == 120.0
-    cr = ex23.best_policy(results, "creeper")
+    cr = exp3.best_policy(results, "creeper")
     assert (cr.configuration, cr.params) == ("3 types", "3c")
     # Manual is never a candidate (no policy); the candidates are the 4 trained rows
-    assert [c.configuration for c in ex23.type_candidates(results, "zombie")] == [
+    assert [c.configuration for c in exp3.type_candidates(results, "zombie")] == [
         "2 types", "3 types", "No type info", "Observation"]
-    with pytest.raises(ex.ExperimentError, match="Combined needs at least one trained"):
-        ex23.best_policy(results[4:], "zombie")
+    with pytest.raises(ExperimentError, match="Combined needs at least one trained"):
+        exp3.best_policy(results[4:], "zombie")
 
 
 def test_newly_trained_creeper_policy_is_kept_only_when_its_selection_is_better():
-    others = ex23.type_candidates(_results(), "creeper")  # best: 3 types, health 2.0
-    worse = ex23.PolicyPick("Combined (new)", "Control creeper", "new", False, 1.9, 1e6)
-    assert ex23.pick_policy([worse, *others], "creeper").params == "3c"
-    better = ex23.PolicyPick("Combined (new)", "Control creeper", "new", False, 2.5, -1e6)
-    assert ex23.pick_policy([better, *others], "creeper") is better
-    same = ex23.PolicyPick("Combined (new)", "Control creeper", "new", False, 2.0, 20.0)
-    assert ex23.pick_policy([same, *others], "creeper") is same  # a full tie keeps the first
+    others = exp3.type_candidates(_results(), "creeper")  # best: 3 types, health 2.0
+    worse = exp3.PolicyPick("Combined (new)", "Control creeper", "new", False, 1.9, 1e6)
+    assert exp3.pick_policy([worse, *others], "creeper").params == "3c"
+    better = exp3.PolicyPick("Combined (new)", "Control creeper", "new", False, 2.5, -1e6)
+    assert exp3.pick_policy([better, *others], "creeper") is better
+    same = exp3.PolicyPick("Combined (new)", "Control creeper", "new", False, 2.0, 20.0)
+    assert exp3.pick_policy([same, *others], "creeper") is same  # a full tie keeps the first
 
 
 def _obs_spaces(tree):
@@ -139,24 +140,24 @@ def _obs_spaces(tree):
 
 
 def test_type_tree_observe_type_gives_those_nodes_observations_spaces():
-    plain = observation_space(t2.control_node(turn=True))
-    typed = observation_space(t2.control_node(turn=True, observe_type=True))
+    plain = observation_space(exp2.control_node(turn=True))
+    typed = observation_space(exp2.control_node(turn=True, observe_type=True))
     assert plain != typed
-    spaces3 = _obs_spaces(t2.type_tree(3, observe_type=frozenset({"zombie", "creeper"})))
+    spaces3 = _obs_spaces(exp3.type_tree(3, observe_type=frozenset({"zombie", "creeper"})))
     assert spaces3 == {"Control creeper": typed, "Control zombie": typed,
                        "Control skeleton": plain}
-    spaces2 = _obs_spaces(t2.type_tree(2, observe_type={"zombie"}))
+    spaces2 = _obs_spaces(exp3.type_tree(2, observe_type={"zombie"}))
     assert spaces2 == {"Control creeper": plain, "Control skeleton zombie": typed}
-    assert all(s == plain for s in _obs_spaces(t2.type_tree(3)).values())
-    with pytest.raises(tt.ThesisTreeError, match=r"unknown enemy types \['spider'\]"):
-        t2.type_tree(3, observe_type={"spider", "zombie"})
+    assert all(s == plain for s in _obs_spaces(exp3.type_tree(3)).values())
+    with pytest.raises(ThesisTreeError, match=r"unknown enemy types \['spider'\]"):
+        exp3.type_tree(3, observe_type={"spider", "zombie"})
 
 
 def test_combined_tree_observes_the_type_where_its_pick_does():
     results = _results()
-    picks = {e: ex23.best_policy(results, e) for e in ("skeleton", "zombie", "creeper")}
-    spaces3 = _obs_spaces(ex23.combined_tree(picks))
-    typed = observation_space(t2.control_node(turn=True, observe_type=True))
+    picks = {e: exp3.best_policy(results, e) for e in ("skeleton", "zombie", "creeper")}
+    spaces3 = _obs_spaces(exp3.combined_tree(picks))
+    typed = observation_space(exp2.control_node(turn=True, observe_type=True))
     assert [n for n, s in spaces3.items() if s == typed] == ["Control zombie"]
 
 
@@ -166,13 +167,13 @@ def _setup(tree, names):
 
 
 def test_observation_policy_imports_into_a_type_node_that_observes_the_type(tmp_path):
-    source = make_tree_trainer(_setup(t2.control_tree(turn=True, observe_type=True),
-                                      [t2.CONTROL_NODE]))
-    params = source.init_params(jax.random.key(3))[t2.CONTROL_NODE]
-    path = pol.export_policy(tmp_path / "observation.jbt", source, t2.CONTROL_NODE, params,
+    source = make_tree_trainer(_setup(exp2.control_tree(turn=True, observe_type=True),
+                                      [exp2.CONTROL_NODE]))
+    params = source.init_params(jax.random.key(3))[exp2.CONTROL_NODE]
+    path = pol.export_policy(tmp_path / "observation.jbt", source, exp2.CONTROL_NODE, params,
                              configuration="Observation")
-    target = make_tree_trainer(_setup(t2.type_tree(3, observe_type={"zombie"}),
-                                      t2.type_node_names(3)))
+    target = make_tree_trainer(_setup(exp3.type_tree(3, observe_type={"zombie"}),
+                                      exp3.type_node_names(3)))
     loaded = pol.import_policy(path, target, "Control zombie")
     for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(params), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -196,8 +197,8 @@ def test_observation_policy_imports_into_a_type_node_that_observes_the_type(tmp_
     full = target.init_params(jax.random.key(4))
     full["Control zombie"] = loaded
     t_z, a_z = chosen(target, full, "Control zombie")
-    t_o, a_o = chosen(source, {t2.CONTROL_NODE: params}, t2.CONTROL_NODE)
-    zombie = np.asarray(obs["enemy_type"]) == t2.ENEMY_TYPES.index("zombie")
+    t_o, a_o = chosen(source, {exp2.CONTROL_NODE: params}, exp2.CONTROL_NODE)
+    zombie = np.asarray(obs["enemy_type"]) == ENEMY_TYPES.index("zombie")
     np.testing.assert_array_equal(t_z, t_o & zombie)
     assert t_z.any()
     np.testing.assert_array_equal(a_z[t_z], a_o[t_z])
@@ -208,21 +209,21 @@ def test_claims_say_whether_combined_has_the_best_health():
         return {"configuration": n, "reward": {"max": 1, "min": 1, "mean": 1.0},
                 "health": {"max": h, "min": h, "mean": h}, "steps": {"max": 1, "min": 1,
                                                                      "mean": 1}}
-    md = ex23.claims_markdown("exp3", [row("2 types", 12.0), row("Combined", 15.0)])
+    md = exp3.claims_markdown([row("2 types", 12.0), row("Combined", 15.0)])
     assert "Combined's mean health 15.00 is at least every other configuration's" in md
-    md = ex23.claims_markdown("exp3", [row("2 types", 16.0), row("Combined", 15.0)])
+    md = exp3.claims_markdown([row("2 types", 16.0), row("Combined", 15.0)])
     assert "below 2 types's" in md
 
 
 @pytest.mark.slow
 def test_run_exp3_tiny_writes_valid_tables(tmp_path):
-    rows = ex23.run_exp3(tmp_path, "tiny", progress=False, steps_factor=1)
+    rows = exp3.run_exp3(tmp_path, "tiny", progress=False, steps_factor=1)
     table = json.loads((tmp_path / "table.json").read_text())
-    assert [r["configuration"] for r in table["rows"]] == [c.name for c in ex23.EXP3]
+    assert [r["configuration"] for r in table["rows"]] == [c.name for c in exp3.EXP3]
     w = table["type_weights"]
     assert w["creeper"] > w["skeleton"]  # creeper missions are shorter
     for r in rows:
-        assert set(r["per_type"]) == set(t2.ENEMY_TYPES)
+        assert set(r["per_type"]) == set(ENEMY_TYPES)
     note = rows[-1]["note"]  # the new creeper policy is kept or beaten; either way it is named
     assert "creeper: " in note and "selection health" in note
     assert "newly trained alone" in note or "over the newly trained creeper policy" in note

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from train.thesis import exp1 as ex
 from train.nodes.evaluate import EvalResult
+from train.thesis import exp1 as ex
+from train.thesis.arenas import EXP1_OVERRIDES, exp1_worlds
+from train.thesis.budgets import BUDGETS, Budget, ExperimentError, budget_of, replace_budget
 
 THESIS_ROWS = ["DQN", "DQN 5 obs", "DQN continuous", "DQN 4 obs continuous", "DQN 8 move",
                "DQN 8 move stop", "PPO", "PPO 5 obs", "PPO continuous", "PPO 4 obs continuous",
@@ -21,26 +23,26 @@ def test_registry_has_table_3_in_order():
     assert [c.name for c in ex.EXP1] == THESIS_ROWS
     assert ex.configuration("dqn_5_obs").name == "DQN 5 obs"
     assert ex.configuration("PPO MULTI").actions == "multi"
-    with pytest.raises(ex.ExperimentError, match="unknown configuration 'DQN 6 obs'"):
+    with pytest.raises(ExperimentError, match="unknown configuration 'DQN 6 obs'"):
         ex.configuration("DQN 6 obs")
-    with pytest.raises(ex.ExperimentError, match="unknown experiment 'exp9'"):
+    with pytest.raises(ExperimentError, match="unknown experiment 'exp9'"):
         ex.experiment_configurations("exp9")
 
 
 def test_bad_configurations_are_refused_when_built():
-    with pytest.raises(ex.ExperimentError, match="kind must be one of"):
+    with pytest.raises(ExperimentError, match="kind must be one of"):
         ex.Configuration("A3C", "a3c")
-    with pytest.raises(ex.ExperimentError, match="DQN takes a Discrete"):
+    with pytest.raises(ExperimentError, match="DQN takes a Discrete"):
         ex.Configuration("DQN multi", "dqn", "5 obs", "multi")
-    with pytest.raises(ex.ExperimentError, match="Budget.num_worlds"):
-        ex.Budget(num_worlds=0)
-    with pytest.raises(ex.ExperimentError, match="unknown budget 'huge'"):
-        ex.budget_of("huge")
+    with pytest.raises(ExperimentError, match="Budget.num_worlds"):
+        Budget(num_worlds=0)
+    with pytest.raises(ExperimentError, match="unknown budget 'huge'"):
+        budget_of("huge")
 
 
 @pytest.mark.parametrize("kind", ["dqn", "ppo"])
 def test_budget_rounds_to_whole_calls(kind):
-    b = ex.Budget(total_steps=100_000, num_worlds=64, dqn_rollout_steps=8, ppo_rollout_steps=32,
+    b = Budget(total_steps=100_000, num_worlds=64, dqn_rollout_steps=8, ppo_rollout_steps=32,
                   updates_per_call=4)
     cfg = b.tree_config(kind)
     per_call = 64 * (8 if kind == "dqn" else 32) * 4
@@ -55,12 +57,12 @@ def test_learning_setups_build_for_every_learned_row():
             assert set(setup.learners) == {"Fight"}
             assert setup.learners["Fight"].kind == c.kind
         else:
-            with pytest.raises(ex.ExperimentError, match="is not trained"):
+            with pytest.raises(ExperimentError, match="is not trained"):
                 ex.learning_setup(c, "tiny")
 
 
 def test_fast_dqn_settings_learn_from_the_unscaled_reward_at_replay_ratio_2():
-    budget = ex.replace_budget("quick", num_worlds=1024, pool_size=64)
+    budget = replace_budget("quick", num_worlds=1024, pool_size=64)
     setup = ex.learning_setup(ex.configuration("DQN 5 obs"), budget, dqn_settings="fast")
     learner = setup.learners["Fight"]
     cfg = learner.algorithm
@@ -73,7 +75,7 @@ def test_fast_dqn_settings_learn_from_the_unscaled_reward_at_replay_ratio_2():
     assert exp1.reward_scale == ex.DQN_REWARD_SCALE and exp1.algorithm.dueling
     ppo = ex.learning_setup(ex.configuration("PPO 5 obs"), budget, dqn_settings="fast")
     assert ppo.learners["Fight"].kind == "ppo"  # the DQN settings leave PPO rows alone
-    with pytest.raises(ex.ExperimentError, match="dqn_settings"):
+    with pytest.raises(ExperimentError, match="dqn_settings"):
         ex.learning_setup(ex.configuration("DQN 5 obs"), budget, dqn_settings="fastest")
 
 
@@ -91,7 +93,7 @@ def test_evaluation_params_say_how_each_node_acts():
     assert float(trained["explore"]) == pytest.approx(
         trainer.learners["Fight"].config.exploration_final_eps)
     assert float(ex.evaluation_params(trainer, params, "greedy")["Fight"]["explore"]) == 0.0
-    with pytest.raises(ex.ExperimentError, match="temperature"):
+    with pytest.raises(ExperimentError, match="temperature"):
         ex.evaluation_params(trainer, params, "predict", 0.0)
 
 
@@ -135,7 +137,7 @@ def test_run_experiment_fixed_rows_on_the_sim(tmp_path):
     rows = ex.run_experiment("exp1", tmp_path, "tiny", ["Manual", "Random multi"], seed=3,
                              progress=False, command="pytest")
     table = json.loads((tmp_path / "table.json").read_text())
-    assert table["overrides"] == ex.EXP1_OVERRIDES and table["command"] == "pytest"
+    assert table["overrides"] == EXP1_OVERRIDES and table["command"] == "pytest"
     assert [r["configuration"] for r in table["rows"]] == ["Manual", "Random multi"] == [
         r["configuration"] for r in rows]
     for r in rows:
@@ -143,17 +145,17 @@ def test_run_experiment_fixed_rows_on_the_sim(tmp_path):
         assert 0 <= r["health"]["min"] <= r["health"]["mean"] <= r["health"]["max"] <= 20
         assert 1 <= r["steps"]["min"] <= r["steps"]["max"] <= 1000
     episodes = json.loads((tmp_path / "episodes.json").read_text())
-    assert len(episodes["Manual"]["reward"]) == ex.BUDGETS["tiny"].eval_episodes
+    assert len(episodes["Manual"]["reward"]) == BUDGETS["tiny"].eval_episodes
 
 
 @pytest.mark.slow
 def test_learned_row_trains_saves_and_reloads(tmp_path):
     rows = ex.run_experiment("exp1", tmp_path, "tiny", ["DQN 5 obs"], progress=False)
-    assert rows[0]["training_steps"] == ex.BUDGETS["tiny"].tree_config("dqn").total_steps
+    assert rows[0]["training_steps"] == BUDGETS["tiny"].tree_config("dqn").total_steps
     config, trainer, params = ex.load_policy(tmp_path / "checkpoints" / "dqn_5_obs.jbt")
     assert config.name == "DQN 5 obs"
     # the same policy, evaluated again with the run's evaluation key, gives the same table
-    again = ex.evaluate_policy(trainer, {"Fight": params}, ex.BUDGETS["tiny"].eval_episodes,
+    again = ex.evaluate_policy(trainer, {"Fight": params}, BUDGETS["tiny"].eval_episodes,
                                jax.random.split(jax.random.split(jax.random.key(0), 1)[0])[1])
     assert again.summary() == pytest.approx({k: rows[0][k] for k in ("reward", "health",
                                                                       "steps")})
@@ -161,7 +163,7 @@ def test_learned_row_trains_saves_and_reloads(tmp_path):
 
 @pytest.mark.slow
 def test_manual_kills_reliably_and_random_does_not():
-    worlds = ex.exp1_worlds()
+    worlds = exp1_worlds()
     manual = ex.evaluate_fixed(ex.configuration("Manual"), worlds, 50, jax.random.key(0))
     random = ex.evaluate_fixed(ex.configuration("Random"), worlds, 50, jax.random.key(0))
     manual_kills = np.sum(manual.terminated & (manual.health > 0))

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from train.algos import ppo
+from train.algos.returns import gae
 from train.envs.batch import EnvBatch
 from train.envs.gymnax import make_gymnax
-from train.algos.returns import gae
 
 F, T = False, True
 

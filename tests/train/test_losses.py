@@ -5,11 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train.algos import losses
-from train.algos import networks
+from train.algos import losses, networks
 from train.algos.dqn import DQNConfig, dqn_loss
-from train.core import ActionSpec
-from train.core import Transition
+from train.core import ActionSpec, Transition
 
 
 def test_huber_quadratic_inside_linear_outside():

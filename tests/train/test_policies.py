@@ -13,15 +13,17 @@ import sims
 from jaxbt import compile as compile_tree
 from jaxbt.learning import observation_space
 from jaxbt.nodes import LearningControl
-from train.thesis import exp1 as ex
 from train.nodes import policies as pol
-from train.thesis import exp23_trees as t2
-from train.nodes.rewards import fight_reward
 from train.nodes.learners import NodeLearner
 from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.thesis import exp1 as ex
+from train.thesis import exp2, exp3
+from train.thesis.budgets import budget_of
+from train.thesis.leaves import ENEMY_TYPES
+from train.thesis.rewards import fight_reward
 
 WORLD = fake_fight_world()
-DQN = ex.dqn_algorithm(ex.budget_of("tiny")).replace(widths=(16,), learning_starts=16,
+DQN = ex.dqn_algorithm(budget_of("tiny")).replace(widths=(16,), learning_starts=16,
                                                      batch_size=32)
 CONFIG = TreeConfig(num_worlds=8, rollout_steps=4, total_steps=8 * 4 * 4, updates_per_call=4,
                     pool_size=8)
@@ -36,15 +38,15 @@ def _setup(tree, names):
 def trainers():
     """Trainers of Figure 24 (one Control), Figure 30 (two copies) and the Observation tree."""
     return {
-        "one": make_tree_trainer(_setup(t2.control_tree(turn=True), [t2.CONTROL_NODE])),
-        "two": make_tree_trainer(_setup(t2.type_tree(2), t2.type_node_names(2))),
-        "obs": make_tree_trainer(_setup(t2.control_tree(turn=True, observe_type=True),
-                                        [t2.CONTROL_NODE])),
+        "one": make_tree_trainer(_setup(exp2.control_tree(turn=True), [exp2.CONTROL_NODE])),
+        "two": make_tree_trainer(_setup(exp3.type_tree(2), exp3.type_node_names(2))),
+        "obs": make_tree_trainer(_setup(exp2.control_tree(turn=True, observe_type=True),
+                                        [exp2.CONTROL_NODE])),
     }
 
 
 def test_copy_subtree_renames_learning_node_and_copies_every_node():
-    template = t2.control_node(turn=True)
+    template = exp2.control_node(turn=True)
     copy = pol.copy_subtree(template, {"Control": "Control creeper"})
     assert isinstance(copy, LearningControl) and copy.name == "Control creeper"
     assert template.name == "Control"  # the original is untouched
@@ -61,7 +63,7 @@ def test_copy_subtree_renames_learning_node_and_copies_every_node():
 def test_type_copies_have_independent_policies(trainers):
     """Each copy has its own parameters: changing one changes only that node's choices."""
     tr = trainers["two"]
-    names = t2.type_node_names(2)
+    names = exp3.type_node_names(2)
     params = tr.init_params(jax.random.key(0))
     assert set(params) == set(names)
     leaves = [jax.tree.leaves(params[n]) for n in names]
@@ -89,7 +91,7 @@ def test_type_copies_have_independent_policies(trainers):
 
 @pytest.mark.parametrize("n_types", [2, 3])
 def test_creeper_branch_is_ticked_exactly_when_the_enemy_is_a_creeper(n_types):
-    tree = compile_tree(t2.type_tree(n_types), obs=jax.tree.map(lambda x: x[0],
+    tree = compile_tree(exp3.type_tree(n_types), obs=jax.tree.map(lambda x: x[0],
                                                                 batch_obs(jax.random.key(0), 1)),
                         command=sims.commands.noop())
     obs = batch_obs(jax.random.key(3), 512)
@@ -97,20 +99,20 @@ def test_creeper_branch_is_ticked_exactly_when_the_enemy_is_a_creeper(n_types):
         None, jax.vmap(lambda _: tree.init())(jnp.arange(512)), obs,
         jax.random.split(jax.random.key(4), 512))
     close, kind = np.asarray(obs["enemy_close"]), np.asarray(obs["enemy_type"])
-    for t, enemy in enumerate(t2.ENEMY_TYPES):
-        ticked = np.asarray(out.trace.learning[t2.node_for_type(n_types, enemy)].ticked)
-        mine = close & np.isin(kind, [t2.ENEMY_TYPES.index(e) for e in
-                                      next(g for g in t2.TYPE_GROUPS[n_types] if enemy in g)])
+    for t, enemy in enumerate(ENEMY_TYPES):
+        ticked = np.asarray(out.trace.learning[exp3.node_for_type(n_types, enemy)].ticked)
+        mine = close & np.isin(kind, [ENEMY_TYPES.index(e) for e in
+                                      next(g for g in exp3.TYPE_GROUPS[n_types] if enemy in g)])
         np.testing.assert_array_equal(ticked, mine)
         assert (close & (kind == t)).any()
 
 
 def test_export_import_across_trees(trainers, tmp_path):
     one, two = trainers["one"], trainers["two"]
-    params = one.init_params(jax.random.key(5))[t2.CONTROL_NODE]
-    path = pol.export_policy(tmp_path / "control.jbt", one, t2.CONTROL_NODE, params,
+    params = one.init_params(jax.random.key(5))[exp2.CONTROL_NODE]
+    path = pol.export_policy(tmp_path / "control.jbt", one, exp2.CONTROL_NODE, params,
                              configuration="No type info")
-    creeper = t2.node_for_type(2, "creeper")
+    creeper = exp3.node_for_type(2, "creeper")
     loaded = pol.import_policy(path, two, creeper)
     for a, b in zip(jax.tree.leaves(loaded), jax.tree.leaves(params), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -118,13 +120,13 @@ def test_export_import_across_trees(trainers, tmp_path):
 
 def test_import_refuses_a_wrong_observation_space(trainers, tmp_path):
     one, obs_tree = trainers["one"], trainers["obs"]
-    params = one.init_params(jax.random.key(5))[t2.CONTROL_NODE]
-    path = pol.export_policy(tmp_path / "control.jbt", one, t2.CONTROL_NODE, params)
+    params = one.init_params(jax.random.key(5))[exp2.CONTROL_NODE]
+    path = pol.export_policy(tmp_path / "control.jbt", one, exp2.CONTROL_NODE, params)
     with pytest.raises(pol.PolicyError,
                        match=r"does not fit node 'Control': observation space "
                              r"Box\(shape=\(12,\)\) in the file, node 'Control' has "
                              r"Box\(shape=\(15,\)\)"):
-        pol.import_policy(path, obs_tree, t2.CONTROL_NODE)
+        pol.import_policy(path, obs_tree, exp2.CONTROL_NODE)
     with pytest.raises(pol.PolicyError, match="no trained learning node 'Fight'"):
         pol.import_policy(path, one, "Fight")
 
@@ -138,14 +140,14 @@ def test_import_refuses_a_wrong_action_space(trainers, tmp_path):
                              fight.init_params(jax.random.key(0))["Fight"])
     with pytest.raises(pol.PolicyError, match=r"saved from node 'Fight'.*action space "
                                               r"Discrete\(9\) in the file.*Discrete\(12\)"):
-        pol.import_policy(path, trainers["one"], t2.CONTROL_NODE)
+        pol.import_policy(path, trainers["one"], exp2.CONTROL_NODE)
 
 
 def test_retrain_one_node_leaves_the_others_bit_identical(trainers):
-    names = t2.type_node_names(2)
+    names = exp3.type_node_names(2)
     creeper, other = names
     start = trainers["two"].init_params(jax.random.key(7))
-    setup = _setup(t2.type_tree(2), names)
+    setup = _setup(exp3.type_tree(2), names)
     result = pol.retrain_node(setup, creeper, start, jax.random.key(8), progress=False)
     for a, b in zip(jax.tree.leaves(result.params[other]), jax.tree.leaves(start[other]),
                     strict=True):

@@ -7,10 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from train.algos import dqn
-from train.algos import networks
-from train.algos import ppo
-from train.algos import probes
+from train.algos import dqn, networks, ppo, probes
 
 GAMMA = 0.9
 PPO_CONFIG = ppo.PPOConfig(

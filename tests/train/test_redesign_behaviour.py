@@ -15,6 +15,7 @@ from train.algos.dqn import DQNConfig
 from train.algos.ppo import PPOConfig
 from train.nodes.trainer import make_tree_trainer
 from train.thesis import exp1 as ex
+from train.thesis.budgets import replace_budget
 
 RECORDED = json.loads((Path(__file__).parent / "data" / "redesign_behaviour.json").read_text())
 
@@ -41,7 +42,7 @@ def _compare(label, rows, params, env_steps):
 
 @pytest.mark.parametrize("name", ["DQN 5 obs", "PPO 5 obs"])
 def test_exp1_rows_train_as_before(name):
-    budget = ex.replace_budget("tiny", total_steps=16 * 4 * 4 * 3)
+    budget = replace_budget("tiny", total_steps=16 * 4 * 4 * 3)
     trainer = make_tree_trainer(ex.learning_setup(ex.configuration(name), budget))
     state = trainer.init(jax.random.key(7))
     update = jax.jit(trainer.update)

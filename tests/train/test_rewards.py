@@ -9,15 +9,8 @@ import numpy as np
 import pytest
 
 from jaxbt.status import FAILURE, INVALID, RUNNING, SUCCESS
-from train.nodes.rewards import (
-    FightReward,
-    NodeTrace,
-    StatusReward,
-    ends_on_success,
-    fight_reward,
-    status_reward,
-    step_penalty,
-)
+from train.nodes.rewards import NodeTrace, StatusReward, ends_on_success, step_penalty
+from train.thesis.rewards import FightReward, fight_reward, status_reward
 
 
 def _obs(dealt=0.0, taken=0.0, killed=False, died=False):
@@ -49,7 +42,7 @@ def test_fight_reward_reads_only_the_next_observation():
 
 
 def test_fight_reward_matches_the_sim_env_reward():
-    """The same Table 2 written by the simulator's gym-style env (another implementation)."""
+    """The simulator's gym-style env computes the same Table 2 (the two share its weights)."""
     from sims.env import fight_reward as env_reward
 
     key = jax.random.key(0)
@@ -61,6 +54,18 @@ def test_fight_reward_matches_the_sim_env_reward():
            "agent_died": jax.random.bernoulli(k4, 0.2, (n,))}
     ours = jax.vmap(lambda o: fight_reward(o, o, _node(RUNNING)))(obs)
     np.testing.assert_allclose(ours, jax.vmap(env_reward)(obs), rtol=1e-5, atol=1e-4)
+
+
+def test_fight_reward_has_the_sim_env_weights():
+    """Table 2's weights exist once: `sims.env.FIGHT_REWARD`, which the node reward extends."""
+    from dataclasses import asdict
+
+    from sims.env import FIGHT_REWARD, FightRewardWeights
+
+    assert isinstance(fight_reward, FightRewardWeights)
+    assert asdict(fight_reward) == asdict(FIGHT_REWARD)
+    assert asdict(FIGHT_REWARD) == {"step": -0.1, "dealt": 10.0, "kill": 1000.0,
+                                    "taken": -10.0, "death": -1000.0}
 
 
 def test_fight_reward_weights_are_settings():

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from flax import struct
 
-from train.io import checkpoint as ck
-from train.envs.gymnax import make_gymnax
-from train.io.metrics import NonFiniteError, read_csv
 from train.algos.ppo import PPOConfig, make_train
+from train.envs.gymnax import make_gymnax
+from train.io import checkpoint as ck
+from train.io.metrics import NonFiniteError, read_csv
 from train.io.run import checkpoint_path, run_training
 
 TINY = PPOConfig.cartpole(

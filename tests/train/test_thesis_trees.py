@@ -11,7 +11,9 @@ import pytest
 import sims
 from jaxbt import LearningAction, action_space, flatten_observation, observation_space
 from sims.commands import KEEP
-from train.thesis import exp1_trees as tt
+from train.thesis import exp1 as ex
+from train.thesis.leaves import ThesisTreeError, compile_fight_tree
+from train.thesis.spaces import actions
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +40,7 @@ def _node(tree) -> LearningAction:
                                             ("4 obs continuous", 9)])
 def test_observation_sizes(obs_name, size):
     # conditions are one-hot pairs, the two motion settings one-hot triples, distance one float
-    node = _node(tt.learning_tree(obs_name, "9 actions"))
+    node = _node(ex.learning_tree(obs_name, "9 actions"))
     assert observation_space(node).shape == (size,)
 
 
@@ -46,18 +48,18 @@ def test_observation_sizes(obs_name, size):
     ("9 actions", spaces.Discrete(9)), ("8 move", spaces.Discrete(12)),
     ("8 move stop", spaces.Discrete(12)), ("multi", spaces.MultiDiscrete([3, 3, 4]))])
 def test_action_spaces(act_name, space):
-    assert action_space(_node(tt.learning_tree("5 obs", act_name))) == space
+    assert action_space(_node(ex.learning_tree("5 obs", act_name))) == space
 
 
 def test_unknown_names_are_refused():
-    with pytest.raises(tt.ThesisTreeError, match="observation set 'six obs'"):
-        tt.learning_tree("six obs")
-    with pytest.raises(tt.ThesisTreeError, match="action set '7 moves'"):
-        tt.learning_tree("5 obs", "7 moves")
+    with pytest.raises(ThesisTreeError, match="observation set 'six obs'"):
+        ex.learning_tree("six obs")
+    with pytest.raises(ThesisTreeError, match="action set '7 moves'"):
+        ex.learning_tree("5 obs", "7 moves")
 
 
 def test_five_obs_encoding_of_a_real_observation(real_obs):
-    node = _node(tt.learning_tree("5 obs"))
+    node = _node(ex.learning_tree("5 obs"))
     obs = {**real_obs, "forward_state": jnp.int32(-1), "strafe_state": jnp.int32(1),
            "enemy_distance": jnp.float32(3.0), "enemy_targeted": jnp.asarray(True)}
     values = [f.fn(obs, None) for f in node.observation]
@@ -68,7 +70,7 @@ def test_five_obs_encoding_of_a_real_observation(real_obs):
 
 
 def test_continuous_distance_is_clipped_and_scaled(real_obs):
-    node = _node(tt.learning_tree("continuous"))
+    node = _node(ex.learning_tree("continuous"))
     for d, want in [(0.0, -1.0), (10.0, 0.0), (100.0, 1.0)]:
         obs = {**real_obs, "enemy_distance": jnp.float32(d)}
         vec = flatten_observation(node, [f.fn(obs, None) for f in node.observation])
@@ -89,20 +91,20 @@ function, so a warm compilation cache serves them all)."""
 def test_learning_tree_ticks_on_the_sim_and_writes_the_chosen_action(scenario, start_world,
                                                                      real_obs, act_name):
     params, static = scenario
-    tree = tt.learning_tree("5 obs", act_name)
-    groups = tt.actions(act_name)
+    tree = ex.learning_tree("5 obs", act_name)
+    groups = actions(act_name)
     multi = act_name == "multi"
     choices = [(0, 0, 0), (2, 1, 3), (1, 2, 2)] if multi else list(range(len(groups)))
-    bt = tt.compile_fight_tree(tree, params, static, {tt.FIGHT_NODE: _choice_policy})
+    bt = compile_fight_tree(tree, params, static, {ex.FIGHT_NODE: _choice_policy})
     # every choice in one jitted call: the choice is a traced policy parameter, not a constant
     tick = jax.jit(jax.vmap(bt.tick, in_axes=(0, None, None, None)))
-    outs = tick({tt.FIGHT_NODE: jnp.asarray(choices, jnp.int32)}, bt.init(), real_obs,
+    outs = tick({ex.FIGHT_NODE: jnp.asarray(choices, jnp.int32)}, bt.init(), real_obs,
                 jax.random.key(1))
     assert set(outs.command) == set(sims.commands.noop())
     for j, choice in enumerate(choices):
         out = jax.tree.map(lambda x, j=j: x[j], outs)
-        assert bool(out.trace.learning[tt.FIGHT_NODE].ticked)
-        np.testing.assert_array_equal(np.asarray(out.trace.learning[tt.FIGHT_NODE].action),
+        assert bool(out.trace.learning[ex.FIGHT_NODE].ticked)
+        np.testing.assert_array_equal(np.asarray(out.trace.learning[ex.FIGHT_NODE].action),
                                       np.asarray(choice))
         # the expected command: the chosen actions' writes composed left to right
         chosen = ([g[i] for g, i in zip(groups, choice, strict=True)] if multi
@@ -119,27 +121,27 @@ def test_learning_tree_ticks_on_the_sim_and_writes_the_chosen_action(scenario, s
 
 
 def test_eight_move_stop_always_sets_both_motions():
-    for a in tt.actions("8 move stop"):
+    for a in actions("8 move stop"):
         cmd = a.fn({}, None).command
         assert int(cmd["forward"]) != KEEP and int(cmd["strafe"]) != KEEP, a.name
-    kept = [a.name for a in tt.actions("8 move") if int(a.fn({}, None).command.get(
+    kept = [a.name for a in actions("8 move") if int(a.fn({}, None).command.get(
         "forward", KEEP)) == KEEP]
     assert kept == ["target enemy", "start attack", "stop attack"]
 
 
 def test_idle_tree_does_not_tick_the_node_when_no_enemy(scenario, real_obs):
     params, static = scenario
-    bt = tt.compile_fight_tree(tt.learning_tree(), params, static)
+    bt = compile_fight_tree(ex.learning_tree(), params, static)
     out = jax.jit(bt.tick)(None, bt.init(), {**real_obs, "enemy_close": jnp.asarray(False)},
                            jax.random.key(0))
-    assert not bool(out.trace.learning[tt.FIGHT_NODE].ticked)
+    assert not bool(out.trace.learning[ex.FIGHT_NODE].ticked)
     assert int(out.command["forward"]) == KEEP
 
 
 @pytest.fixture(scope="module")
 def manual_tick(scenario):
     """Figure 13's tick from the initial state, jitted once for every case below."""
-    bt = tt.compile_fight_tree(tt.manual_tree(), *scenario)
+    bt = compile_fight_tree(ex.manual_tree(), *scenario)
     return jax.jit(lambda obs, key: bt.tick(None, bt.init(), obs, key))
 
 
@@ -157,3 +159,19 @@ def test_manual_tree_commands(manual_tick, real_obs, distance, targeted, want):
     out = manual_tick(obs, jax.random.key(0))
     for k, v in want.items():
         assert out.command[k].item() == v, k
+
+
+def test_5_obs_reads_what_the_sim_env_vector_reads(real_obs):
+    """Table 1's "5 obs" (moved from tests/sims/test_env.py, where sims.env held a vector copy):
+    the thesis's features pick the same entries out of the observation dict as the simulator
+    env's default vector does."""
+    from sims.env import FIGHT_OBSERVATION
+    from train.thesis.spaces import observation
+
+    by_name = dict(zip(FIGHT_OBSERVATION.names, np.asarray(FIGHT_OBSERVATION(real_obs)),
+                       strict=True))
+    five = [float(np.asarray(f.fn(real_obs, None))) for f in observation("5 obs")]
+    assert len(five) == 5
+    np.testing.assert_allclose(five, [by_name["enemy in range?"], by_name["safe distance?"],
+                                      by_name["enemy targeted?"], by_name["forward state"],
+                                      by_name["strafe state"]])

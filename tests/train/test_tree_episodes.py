@@ -22,10 +22,11 @@ from jaxbt import (
     act,
 )
 from train.algos.dqn import DQNConfig
-from train.nodes.rewards import StatusReward, ends_on_success
 from train.envs.worlds import FunctionalWorlds
 from train.nodes.learners import NodeLearner
+from train.nodes.rewards import ends_on_success
 from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.thesis.rewards import status_reward
 
 SCHEDULE = (True, True, False, True, True, True)  # the node is ticked at these mission ticks
 LENGTH = len(SCHEDULE)  # the mission ends after its 6th tick
@@ -152,7 +153,7 @@ def test_episode_boundaries(not_ticked, ends_by, bootstraps):
 
 def test_status_reward_and_terminal_on_success():
     """Table 9: reward from the returned status, the node's episode ends on SUCCESS."""
-    learner = NodeLearner(LEARNER, StatusReward(), terminal=ends_on_success)
+    learner = NodeLearner(LEARNER, status_reward, terminal=ends_on_success)
     node, _ = run(learner, "truncated", status_actions=True, chunks=3)
     rows = _transitions(node)
     assert {r["action"] for r in rows} == {0, 1}  # the random policy tried both

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from jaxbt import Condition, Sequence
-from train.nodes import probes as tp
-from train.io.checkpoint import MetaMismatchError
 from train.algos.dqn import DQNConfig
-from train.nodes.evaluate import evaluate_learned, evaluate_tree
 from train.algos.ppo import PPOConfig
+from train.io.checkpoint import MetaMismatchError
 from train.io.run import NonFiniteError
+from train.nodes import probes as tp
+from train.nodes.evaluate import evaluate_learned, evaluate_tree
 from train.nodes.learners import NodeLearner
 from train.nodes.trainer import (
     TreeConfig,

@@ -10,16 +10,17 @@ import numpy as np
 import pytest
 
 from jaxbt import Condition, Fallback, Feature, LearningAction, Sequence
-from jaxbt.examples import fight_actions, fight_conditions
 from jaxbt.reference import reference
-from train.nodes import probes as tp
 from train.algos.dqn import DQNConfig
 from train.algos.ppo import PPOConfig
-from train.nodes.rewards import NodeTrace, fight_reward
 from train.envs.worlds import FunctionalWorlds, SimWorlds
+from train.nodes import probes as tp
 from train.nodes.learners import NodeLearner
+from train.nodes.rewards import NodeTrace
 from train.nodes.rollout import can_act, node_view
 from train.nodes.trainer import TreeConfig, TreeLearningSetup, make_tree_trainer
+from train.thesis.leaves import fight_actions, fight_conditions
+from train.thesis.rewards import fight_reward
 
 SMALL_DQN = DQNConfig(widths=(8,), learning_starts=0, batch_size=8)
 SMALL_PPO = PPOConfig(widths=(8,), num_minibatches=1, update_epochs=1)
@@ -31,7 +32,7 @@ def _toy_world() -> FunctionalWorlds:
     base = tp.side_world(3)
 
     def step(key, state, command):
-        obs, state, _, truncated = base.step(key, state, command)
+        obs, state, _, _, truncated, _ = base.step(key, state, command)
         terminated = (obs["t"] == 2) & (obs["hit"] < 0)
         return obs, state, terminated, truncated & ~terminated
 

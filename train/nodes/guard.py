@@ -3,7 +3,7 @@
 Each update reports one int, `guard`: -1 while everything checked is finite, else the index of
 the first bad item in `guard_names(...)`'s order: world fields (at the chunk's end), then
 observation keys (at every tick, before finished worlds are reset), then each
-learning node's rewards and observations (only where the node was ticked). The host loop
+learning node's rewards and observations (named by the node) (only where the node was ticked). The host loop
 (`train.io.run`) turns it into an error that names the item and the update.
 """
 
@@ -32,9 +32,9 @@ def _checks(world: Any, obs_finite: Mapping[str, Any], emitted: Mapping[str, Any
     for node, steps in emitted.items():
         valid = steps.valid
         reward = steps.transition.reward
-        out.append((f"node/{node}/reward", (jnp.isfinite(reward) | ~valid).all()))
+        out.append((f"{node}/reward", (jnp.isfinite(reward) | ~valid).all()))
         ok_obs = jnp.isfinite(steps.transition.obs).all(axis=-1)
-        out.append((f"node/{node}/observation", (ok_obs | ~valid).all()))
+        out.append((f"{node}/observation", (ok_obs | ~valid).all()))
     return out
 
 

@@ -5,7 +5,8 @@ step, and `node` a `NodeTrace`: what that learning node did this tick (for a who
 evaluation, what the root did). All are unbatched; training vmaps them over worlds.
 
 A node may also declare a terminal function of the same arguments (bool): its episode ends,
-without bootstrapping, where it is true (Table 9: the episode ends on SUCCESS).
+without bootstrapping, where it is true (`ends_on_success`). The thesis's rewards (Tables 2 and
+9) are `train.thesis.rewards`.
 """
 
 from __future__ import annotations
@@ -36,42 +37,15 @@ TerminalFn = Callable[[Obs, Obs, NodeTrace], jax.Array]
 
 
 @dataclass(frozen=True)
-class FightReward:
-    """Table 2 (Experiment 1): -0.1 per step, +10 x damage dealt, +1000 when the enemy's health
-    reaches 0, -10 x damage taken, -1000 when the agent's health reaches 0, all read from the
-    observation after the step (`damage_dealt`, `damage_taken`, `enemy_killed`, `agent_died`)."""
-
-    step: float = -0.1
-    dealt: float = 10.0
-    kill: float = 1000.0
-    taken: float = -10.0
-    death: float = -1000.0
-
-    def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
-        del obs, node
-        f32 = jnp.float32
-        return (
-            self.step
-            + self.dealt * next_obs["damage_dealt"].astype(f32)
-            + self.kill * next_obs["enemy_killed"].astype(f32)
-            + self.taken * next_obs["damage_taken"].astype(f32)
-            + self.death * next_obs["agent_died"].astype(f32)
-        ).astype(f32)
-
-
-fight_reward = FightReward()
-"""Table 2 with the thesis's numbers."""
-
-
-@dataclass(frozen=True)
 class StatusReward:
-    """Table 9 (Appendix A): a reward from the status the node returned this tick (for a
-    learning control-flow node, its chosen child's): SUCCESS +100, RUNNING -0.5, FAILURE -10.
-    Pair it with `ends_on_success` as the node's terminal function."""
+    """A reward from the status the node returned this tick (for a learning control-flow node,
+    its chosen child's), one value per status (0 while not ticked). Pair it with
+    `ends_on_success` as the node's terminal function (Table 9 is
+    `train.thesis.rewards.status_reward`)."""
 
-    success: float = 100.0
-    running: float = -0.5
-    failure: float = -10.0
+    success: float
+    running: float
+    failure: float
 
     def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
         del obs, next_obs
@@ -80,10 +54,6 @@ class StatusReward:
                       jnp.where(s == RUNNING, self.running,
                                 jnp.where(s == FAILURE, self.failure, 0.0)))
         return r.astype(jnp.float32)
-
-
-status_reward = StatusReward()
-"""Table 9 with the thesis's numbers."""
 
 
 def ends_on_success(obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
@@ -103,6 +73,6 @@ def step_penalty(value: float = -1.0) -> RewardFn:
 
 
 __all__ = [
-    "FightReward", "NodeTrace", "RewardFn", "StatusReward", "TerminalFn", "ends_on_success",
-    "fight_reward", "status_reward", "step_penalty",
+    "NodeTrace", "Obs", "RewardFn", "StatusReward", "TerminalFn", "ends_on_success",
+    "step_penalty",
 ]

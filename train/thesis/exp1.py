@@ -1,10 +1,16 @@
-"""The thesis's experiments as runnable registries: Experiment 1 (Section 4, Table 3).
+"""Experiment 1 (Section 4, Table 3): its trees, configurations and runner.
 
     rows = run_experiment("exp1", "results/exp1", budget="quick")
 
+- `figure13()`, `manual_tree()`: Figure 13, the hand-designed fighting tree (as in trees.md, and
+  aiming first, the order that fights);
+- `learning_tree(observation, actions)`: Figure 15, `->[ (enemy close?), *Fight ]`, with one of
+  Table 3's observation and action sets (`train.thesis.spaces`);
+- `EXP1`: Table 3's rows; `dqn_algorithm`, `ppo_algorithm`: how their nodes learn.
+
 trains every learned configuration of Table 3 through its tree (`train.nodes.trainer`), evaluates
 every configuration (learned, Manual, Random) over 50 missions with Table 2's reward applied
-after each tick (`train.evaluate`), and writes the results folder:
+after each tick (`train.nodes.evaluate`), and writes the results folder:
 
 - `table.md`, `table.json` (one row per configuration: reward, health and steps, each
   {"max", "min", "mean"}, and the number of training steps), `episodes.json` (per mission);
@@ -18,23 +24,23 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Mapping
+from collections.abc import Sequence as SequenceT
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from jaxbt import Fallback, LearningAction, Node, Sequence
 from train.algos.dqn import DQNConfig
 from train.algos.ppo import PPOConfig
 from train.envs.worlds import SimWorlds
 from train.io.checkpoint import read_checkpoint_info, save_params
 from train.nodes.evaluate import EvalResult, evaluate_tree
 from train.nodes.learners import NodeLearner
-from train.nodes.rewards import fight_reward
 from train.nodes.trainer import (
-    TreeConfig,
     TreeLearningSetup,
     TreeTrainer,
     load_node_params,
@@ -42,14 +48,69 @@ from train.nodes.trainer import (
     node_meta,
     train_tree,
 )
-from train.thesis import exp1_trees as tt
+from train.thesis import report
+from train.thesis.arenas import EXP1_OVERRIDES, exp1_worlds
+from train.thesis.budgets import EVAL_MODES, Budget, ExperimentError, budget_of
+from train.thesis.leaves import (
+    IN_RANGE,
+    SAFE_DISTANCE,
+    compile_fight_tree,
+    fight_actions,
+    fight_conditions,
+)
+from train.thesis.rewards import fight_reward
+from train.thesis.spaces import ACTION_SET_NAMES, OBSERVATION_NAMES, actions, observation
 
 KINDS = ("dqn", "ppo", "manual", "random")
-EVAL_MODES = ("predict", "as_trained", "greedy")
+
+FIGHT_NODE = "Fight"
+"""The name of Figure 15's learning node (its key in policies and parameters)."""
 
 
-class ExperimentError(ValueError):
-    """An unknown experiment, configuration or budget, or settings that cannot work."""
+# ---------------------------------------------------------------- trees
+
+
+def figure13(reach: float = IN_RANGE, safe: float = SAFE_DISTANCE) -> Node:
+    """Figure 13 as trees.md draws it: approach, back off, stop, aim, strafe, attack."""
+    c, a = fight_conditions(reach, safe), fight_actions()
+    return Sequence([
+        c["enemy close?"],
+        Fallback([c["enemy in range?"], a["move forward"]]),
+        Fallback([c["safe distance?"], a["move backward"]]),
+        a["stop move"],
+        Fallback([c["enemy targeted?"], a["target enemy"]]),
+        a["move left"],
+        a["start attack"],
+    ], name="fight")
+
+
+def manual_tree(aim_first: bool = True) -> Node:
+    """Figure 13: aim, approach into range, back off when too close, stop, strafe left, attack.
+
+    trees.md puts `?[ (enemy targeted?), target enemy ]` after the moves (`aim_first=False`,
+    `figure13`). In the simulator that order never aims while approaching, because `move
+    forward` returns RUNNING and the reactive Sequence stops there: the agent walks off along
+    its first heading while the skeleton side-steps, and loses every mission. Aiming first is
+    the order that fights as the thesis describes.
+    """
+    if not aim_first:
+        return figure13()
+    c, a = fight_conditions(), fight_actions()
+    return Sequence([
+        c["enemy close?"],
+        Fallback([c["enemy targeted?"], a["target enemy"]]),
+        Fallback([c["enemy in range?"], a["move forward"]]),
+        Fallback([c["safe distance?"], a["move backward"]]),
+        a["stop move"],
+        a["move left"],
+        a["start attack"],
+    ], name="fight")
+
+
+def learning_tree(observation_set: str = "5 obs", action_set: str = "9 actions") -> Node:
+    """Figure 15: `->[ (enemy close?), *Fight ]` with the named observation and action sets."""
+    node = LearningAction(FIGHT_NODE, actions(action_set), observation(observation_set))
+    return Sequence([fight_conditions()["enemy close?"], node], name="learning fight")
 
 
 # ---------------------------------------------------------------- configurations
@@ -58,7 +119,7 @@ class ExperimentError(ValueError):
 @dataclass(frozen=True)
 class Configuration:
     """One row of Table 3: how the Fight node chooses (dqn, ppo, random) or the manual tree,
-    with the node's observation and action sets (`train.thesis.exp1_trees`)."""
+    with the node's observation and action sets (`train.thesis.spaces`)."""
 
     name: str
     kind: str
@@ -69,12 +130,12 @@ class Configuration:
         if self.kind not in KINDS:
             raise ExperimentError(f"configuration {self.name!r}: kind must be one of {KINDS}, "
                                   f"got {self.kind!r}")
-        if self.observation not in tt.OBSERVATION_NAMES:
+        if self.observation not in OBSERVATION_NAMES:
             raise ExperimentError(f"configuration {self.name!r}: unknown observation "
-                                  f"{self.observation!r}; known: {tt.OBSERVATION_NAMES}")
-        if self.actions not in tt.ACTION_SET_NAMES:
+                                  f"{self.observation!r}; known: {OBSERVATION_NAMES}")
+        if self.actions not in ACTION_SET_NAMES:
             raise ExperimentError(f"configuration {self.name!r}: unknown action set "
-                                  f"{self.actions!r}; known: {tt.ACTION_SET_NAMES}")
+                                  f"{self.actions!r}; known: {ACTION_SET_NAMES}")
         if self.kind == "dqn" and self.actions == "multi":
             raise ExperimentError(f"configuration {self.name!r}: DQN takes a Discrete action "
                                   "set here (the thesis trained 'multi' with PPO only)")
@@ -91,8 +152,8 @@ class Configuration:
     def tree(self):
         """The tree description: Figure 13 for Manual, else Figure 15 with this node."""
         if self.kind == "manual":
-            return tt.manual_tree()
-        return tt.learning_tree(self.observation, self.actions)
+            return manual_tree()
+        return learning_tree(self.observation, self.actions)
 
 
 EXP1: tuple[Configuration, ...] = (
@@ -142,99 +203,7 @@ def experiment_configurations(experiment: str) -> tuple[Configuration, ...]:
     return EXPERIMENTS[experiment]
 
 
-# ---------------------------------------------------------------- the arena
-
-EXP1_OVERRIDES: dict[str, Any] = {
-    "attack_reach": 3.5,
-    "skeleton_near": 2.5,
-    "knockback": 0.1,
-    "skeleton_shoot_interval": 120,
-}
-"""`skeleton_arena` parameters changed for Experiment 1, so that Figure 13 wins as it did in the
-thesis (Table 3: Manual kills the skeleton in every mission). With the simulator's defaults no
-tree we tried can: the skeleton backs off below 4 blocks while a hit reaches 3 from the eye (so
-`enemy in range?`, < 3.5, rarely means a hit can land), each hit knocks it ~3 blocks away, a
-held attack deals 0.42 per 10 ticks, and an arrow lands on the strafing agent every 40 ticks
-(2-4 damage), so Figure 13 dies after ~300 ticks having dealt ~5 of the skeleton's 20 (50 of 50
-missions lost). Here a hit reaches 3.5 (the thesis's range), the skeleton stops backing off at
-2.5 (the thesis's safe distance), knock-back is a quarter and the skeleton shoots every 6 s.
-The attack cool-down is Minecraft's: a held attack still deals 0.42 per 10 ticks and a released
-then pressed one 2, which is what `stop attack` lets a learner exploit. `overrides={}` runs the
-simulator's own arena."""
-
-
-def exp1_worlds(overrides: Mapping[str, Any] | None = None) -> SimWorlds:
-    """Experiment 1's worlds: `skeleton_arena` with `EXP1_OVERRIDES` (or the given ones)."""
-    return SimWorlds("skeleton_arena", dict(EXP1_OVERRIDES if overrides is None else overrides))
-
-
-# ---------------------------------------------------------------- budgets
-
-
-@dataclass(frozen=True)
-class Budget:
-    """How long each learned configuration trains, and how it is evaluated.
-
-    `total_steps` world ticks summed over `num_worlds` worlds (the thesis: 25 000 ticks of one
-    world), then `eval_episodes` evaluation missions (the thesis: 50). `eval_mode` is how a
-    learned node acts in them: "predict" (the default, after Stable-Baselines 2's
-    `predict(deterministic=False)`: DQN samples the softmax of its Q-values in reward units, at
-    `EXP1_TEMPERATURE` in Experiment 1 and `PREDICT_TEMPERATURE` elsewhere, PPO samples its
-    policy; SB2's own default for DQN is argmax, its early releases acted epsilon-greedily, and
-    the thesis does not say which it used: we sample because the 5 obs and continuous
-    observations hide whether attack is held, see BENCHMARKS.md), "as_trained" (DQN
-    epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a deterministic
-    policy can lock into a state it never leaves, and a 5 obs DQN policy does here: see README).
-    """
-
-    total_steps: int = 2_000_000
-    num_worlds: int = 256
-    dqn_rollout_steps: int = 8
-    ppo_rollout_steps: int = 32
-    updates_per_call: int = 8
-    eval_episodes: int = 50
-    pool_size: int = 256
-    eval_mode: str = "predict"
-
-    def __post_init__(self) -> None:
-        for f in ("total_steps", "num_worlds", "dqn_rollout_steps", "ppo_rollout_steps",
-                  "updates_per_call", "eval_episodes", "pool_size"):
-            if int(getattr(self, f)) < 1:
-                raise ExperimentError(f"Budget.{f} must be >= 1, got {getattr(self, f)}")
-        if self.eval_mode not in EVAL_MODES:
-            raise ExperimentError(f"Budget.eval_mode must be one of {EVAL_MODES}, got "
-                                  f"{self.eval_mode!r}")
-
-    def tree_config(self, kind: str) -> TreeConfig:
-        """The tree run's settings for a DQN or PPO node, total steps rounded down to whole
-        calls of `updates_per_call` updates."""
-        rollout = self.dqn_rollout_steps if kind == "dqn" else self.ppo_rollout_steps
-        per_call = self.num_worlds * rollout * self.updates_per_call
-        calls = max(self.total_steps // per_call, 1)
-        return TreeConfig(num_worlds=self.num_worlds, rollout_steps=rollout,
-                          total_steps=calls * per_call, updates_per_call=self.updates_per_call,
-                          pool_size=self.pool_size)
-
-
-BUDGETS: dict[str, Budget] = {
-    "full": Budget(),
-    "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
-    "demo": Budget(total_steps=524_288, num_worlds=128, updates_per_call=8, pool_size=128),
-    "tiny": Budget(total_steps=4096, num_worlds=16, dqn_rollout_steps=4, ppo_rollout_steps=8,
-                   updates_per_call=4, eval_episodes=4, pool_size=16),
-}
-"""'full': 2M ticks per configuration (80x the thesis's 25 000); 'quick': 262k over 128 worlds
-(10x the thesis; one DQN row is a few minutes on 2 cores, compilation included); 'demo' (`jaxbt
-demo`, one DQN row): 524k over 128 worlds, about 80 s on 2 cores (seed 0: DQN 5 obs 1076 against
-Manual 1037; at 262k it scored 1019); 'tiny': for tests."""
-
-
-def budget_of(budget: str | Budget) -> Budget:
-    if isinstance(budget, Budget):
-        return budget
-    if budget not in BUDGETS:
-        raise ExperimentError(f"unknown budget {budget!r}; known: {sorted(BUDGETS)}")
-    return BUDGETS[budget]
+# ---------------------------------------------------------------- how the nodes learn
 
 
 DQN_REWARD_SCALE = 0.01
@@ -242,10 +211,11 @@ DQN_REWARD_SCALE = 0.01
 10 -> 0.1), so TD errors sit around the Huber loss's knee (1) instead of in its linear tail."""
 
 DQN_REPLAY_RATIO = 16
-"""Sampled transitions per collected one: `gradient_steps * batch_size = ratio * chunk` (64
-gradient steps of 256 per 1,024-tick chunk at the quick budget, 16,384 in a run; SB2's DQN,
-the thesis's, samples 32 per tick). At 2 (2,048 gradient steps a run) DQN 5 obs and DQN
-continuous lost every mission on some seeds; at 16 the same seeds win all 50 (BENCHMARKS.md)."""
+"""Sampled transitions per collected one: `gradient_steps * batch_size = ratio * chunk` (SB2's
+DQN, the thesis's, samples a batch every tick). Many worlds collect a chunk far faster than one
+world did, so fewer samples per transition leave too few gradient steps in a run: at a low ratio
+the DQN 5 obs and DQN continuous rows lost every mission on some seeds that this ratio wins
+(the runs are in BENCHMARKS.md)."""
 
 
 def replay_gradient_steps(replay_ratio: float, chunk: int, batch_size: int) -> int:
@@ -281,9 +251,9 @@ def dqn_fast_algorithm(budget: Budget) -> DQNConfig:
     (`FAST_DQN_REWARD_SCALE`), where the Huber loss counts the +-1000 events' TD errors by their
     sign, so they do not swamp the damage terms; a constant learning rate of 1e-3, batches of
     512 at replay ratio 2, learning from the first chunk, the target copied every chunk,
-    exploration over the run's first 5%. On 4 seeds at 1024 worlds it beat Manual within 2-28
-    chunks and stayed above it; Experiment 1's settings (scaled reward, dueling double DQN)
-    swung between winning and losing every mission from one chunk to the next."""
+    exploration over the run's first 5%. It beat Manual within a few chunks and stayed above
+    it, where Experiment 1's settings (scaled reward, dueling double DQN) swung between winning
+    and losing every mission from one chunk to the next (BENCHMARKS.md, `train_tree`)."""
     chunk = budget.num_worlds * budget.dqn_rollout_steps
     batch = 512
     return dqn_algorithm(budget).replace(
@@ -326,7 +296,7 @@ def learning_setup(config: Configuration, budget: str | Budget,
         algorithm, scale = ppo_algorithm(budget), 1.0
     return TreeLearningSetup(
         tree=config.tree(), env=worlds or exp1_worlds(),
-        learners={tt.FIGHT_NODE: NodeLearner(algorithm, reward=fight_reward,
+        learners={FIGHT_NODE: NodeLearner(algorithm, reward=fight_reward,
                                              reward_scale=scale)},
         config=budget.tree_config(config.kind), mission_reward=fight_reward)
 
@@ -361,15 +331,15 @@ def evaluate_fixed(config: Configuration, worlds: SimWorlds, n_episodes: int, ke
     """Evaluate Manual (Figure 13) or Random (Figure 15 with the uniform policy)."""
     if config.learned:
         raise ExperimentError(f"configuration {config.name!r} needs training first")
-    tree = tt.compile_fight_tree(config.tree(), worlds.params, worlds.static)
+    tree = compile_fight_tree(config.tree(), worlds.params, worlds.static)
     return evaluate_tree(tree, None, worlds, fight_reward, n_episodes, key)
 
 
-def _curve(history: Mapping[str, np.ndarray]) -> dict[str, list[float]]:
+def mission_curve(history: Mapping[str, np.ndarray]) -> dict[str, list[float]]:
     """Mean mission return per update against world ticks (NaN-free points only)."""
     ret = history.get("tree/mission/episode_return")
     if ret is None:
-        ret = history.get(f"tree/{tt.FIGHT_NODE}/episode_return")
+        ret = history.get(f"tree/{FIGHT_NODE}/episode_return")
     steps = history.get("env_steps")
     if ret is None or steps is None:
         return {}
@@ -397,9 +367,9 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
         ckpt = Path(out_dir) / "checkpoints"
         ckpt.mkdir(parents=True, exist_ok=True)
         save_policy(ckpt / f"{config.slug}.jbt", config, result.trainer,
-                    result.params[tt.FIGHT_NODE], worlds)
+                    result.params[FIGHT_NODE], worlds)
     return ConfigurationResult(config, evaluation, int(result.state.env_steps), seconds,
-                               _curve(result.history), result.params, result.trainer)
+                               mission_curve(result.history), result.params, result.trainer)
 
 
 def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "predict",
@@ -449,7 +419,7 @@ def save_policy(path: str | Path, config: Configuration, trainer: TreeTrainer, p
                 worlds: SimWorlds) -> Path:
     """Save the Fight node's parameters with its spaces, network, configuration name and the
     arena's overrides (what `load_policy` needs to rebuild the tree)."""
-    meta = {**node_meta(trainer, tt.FIGHT_NODE), "node": tt.FIGHT_NODE,
+    meta = {**node_meta(trainer, FIGHT_NODE), "node": FIGHT_NODE,
             "configuration": config.name, "overrides": dict(worlds.overrides)}
     return save_params(path, params, meta)
 
@@ -464,10 +434,10 @@ def load_policy(path: str | Path, budget: str | Budget = "tiny",
     config = configuration(meta["configuration"])
     worlds = worlds or exp1_worlds(meta.get("overrides"))
     trainer = make_tree_trainer(learning_setup(config, budget, worlds))
-    return config, trainer, load_node_params(path, trainer, tt.FIGHT_NODE)
+    return config, trainer, load_node_params(path, trainer, FIGHT_NODE)
 
 
-def run_configurations(configs: Sequence[Configuration], budget: str | Budget, key: jax.Array,
+def run_configurations(configs: SequenceT[Configuration], budget: str | Budget, key: jax.Array,
                        worlds: SimWorlds | None = None, out_dir: str | Path | None = None,
                        progress: bool = True,
                        on_result: Callable[[ConfigurationResult], None] | None = None
@@ -489,13 +459,11 @@ def run_configurations(configs: Sequence[Configuration], budget: str | Budget, k
 
 
 def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = "full",
-                   configs: Sequence[str] | None = None, seed: int = 0,
+                   configs: SequenceT[str] | None = None, seed: int = 0,
                    overrides: Mapping[str, Any] | None = None, progress: bool = True,
                    command: str | None = None) -> list[dict[str, Any]]:
     """Run an experiment (all its configurations, or the named ones) and write its results
     folder (see the module docstring). Returns the table rows."""
-    from train.thesis import report as report
-
     chosen = (experiment_configurations(experiment) if configs is None
               else tuple(configuration(n, experiment) for n in configs))
     budget = budget_of(budget)
@@ -521,18 +489,13 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
     return [r.row() for r in results]
 
 
-def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
-    """A budget with some fields changed (e.g. total_steps from the command line)."""
-    return replace(budget_of(budget), **changes)
-
-
 __all__ = [
-    "BUDGETS", "Budget", "Configuration", "ConfigurationResult", "DQN_REPLAY_RATIO",
-    "DQN_REWARD_SCALE", "DQN_SETTINGS", "EVAL_MODES", "EXP1", "EXP1_OVERRIDES",
-    "EXP1_TEMPERATURE", "EXPERIMENTS", "ExperimentError", "FAST_DQN_REWARD_SCALE",
-    "PREDICT_TEMPERATURE", "THESIS_MEAN_REWARD", "budget_of", "configuration", "dqn_algorithm",
-    "dqn_fast_algorithm", "evaluate_fixed", "evaluate_policy", "evaluation_params",
-    "exp1_worlds", "experiment_configurations", "learning_setup", "load_policy",
-    "ppo_algorithm", "replace_budget", "replay_gradient_steps", "run_configurations",
-    "run_experiment", "save_policy", "train_configuration",
+    "DQN_REPLAY_RATIO", "DQN_REWARD_SCALE", "DQN_SETTINGS", "EXP1", "EXP1_TEMPERATURE",
+    "EXPERIMENTS", "FAST_DQN_REWARD_SCALE", "FIGHT_NODE", "KINDS", "PREDICT_TEMPERATURE",
+    "THESIS_MEAN_REWARD", "Configuration", "ConfigurationResult", "configuration",
+    "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed", "evaluate_policy",
+    "evaluation_params", "experiment_configurations", "figure13", "learning_setup",
+    "learning_tree", "load_policy", "manual_tree", "mission_curve", "ppo_algorithm",
+    "replay_gradient_steps",
+    "run_configurations", "run_experiment", "save_policy", "train_configuration",
 ]

@@ -1,0 +1,90 @@
+"""How long the experiments' learned configurations train, and how they are evaluated.
+
+    budget = budget_of("quick")   # or a Budget, or replace_budget("quick", total_steps=...)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+from train.nodes.trainer import TreeConfig
+
+EVAL_MODES = ("predict", "as_trained", "greedy")
+
+
+class ExperimentError(ValueError):
+    """An unknown experiment, configuration or budget, or settings that cannot work."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long each learned configuration trains, and how it is evaluated.
+
+    `total_steps` world ticks summed over `num_worlds` worlds (the thesis: 25 000 ticks of one
+    world), then `eval_episodes` evaluation missions (the thesis: 50). `eval_mode` is how a
+    learned node acts in them: "predict" (the default, after Stable-Baselines 2's
+    `predict(deterministic=False)`: DQN samples the softmax of its Q-values in reward units, at
+    `EXP1_TEMPERATURE` in Experiment 1 and `PREDICT_TEMPERATURE` elsewhere, PPO samples its
+    policy; SB2's own default for DQN is argmax, its early releases acted epsilon-greedily, and
+    the thesis does not say which it used: we sample because the 5 obs and continuous
+    observations hide whether attack is held, see BENCHMARKS.md), "as_trained" (DQN
+    epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a deterministic
+    policy can lock into a state it never leaves, and a 5 obs DQN policy does here: see README).
+    """
+
+    total_steps: int = 2_000_000
+    num_worlds: int = 256
+    dqn_rollout_steps: int = 8
+    ppo_rollout_steps: int = 32
+    updates_per_call: int = 8
+    eval_episodes: int = 50
+    pool_size: int = 256
+    eval_mode: str = "predict"
+
+    def __post_init__(self) -> None:
+        for f in ("total_steps", "num_worlds", "dqn_rollout_steps", "ppo_rollout_steps",
+                  "updates_per_call", "eval_episodes", "pool_size"):
+            if int(getattr(self, f)) < 1:
+                raise ExperimentError(f"Budget.{f} must be >= 1, got {getattr(self, f)}")
+        if self.eval_mode not in EVAL_MODES:
+            raise ExperimentError(f"Budget.eval_mode must be one of {EVAL_MODES}, got "
+                                  f"{self.eval_mode!r}")
+
+    def tree_config(self, kind: str) -> TreeConfig:
+        """The tree run's settings for a DQN or PPO node, total steps rounded down to whole
+        calls of `updates_per_call` updates."""
+        rollout = self.dqn_rollout_steps if kind == "dqn" else self.ppo_rollout_steps
+        per_call = self.num_worlds * rollout * self.updates_per_call
+        calls = max(self.total_steps // per_call, 1)
+        return TreeConfig(num_worlds=self.num_worlds, rollout_steps=rollout,
+                          total_steps=calls * per_call, updates_per_call=self.updates_per_call,
+                          pool_size=self.pool_size)
+
+
+BUDGETS: dict[str, Budget] = {
+    "full": Budget(),
+    "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
+    "demo": Budget(total_steps=524_288, num_worlds=128, updates_per_call=8, pool_size=128),
+    "tiny": Budget(total_steps=4096, num_worlds=16, dqn_rollout_steps=4, ppo_rollout_steps=8,
+                   updates_per_call=4, eval_episodes=4, pool_size=16),
+}
+"""'full': 80x the thesis's 25 000 ticks per configuration; 'quick': 10x the thesis, over 128
+worlds, for a row in minutes; 'demo' (`jaxbt demo`, one DQN row): twice 'quick', enough for the
+DQN 5 obs row to beat Manual (its time and scores are in BENCHMARKS.md); 'tiny': for tests."""
+
+
+def budget_of(budget: str | Budget) -> Budget:
+    if isinstance(budget, Budget):
+        return budget
+    if budget not in BUDGETS:
+        raise ExperimentError(f"unknown budget {budget!r}; known: {sorted(BUDGETS)}")
+    return BUDGETS[budget]
+
+
+def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
+    """A budget with some fields changed (e.g. total_steps from the command line)."""
+    return replace(budget_of(budget), **changes)
+
+
+__all__ = ["BUDGETS", "EVAL_MODES", "Budget", "ExperimentError", "budget_of", "replace_budget"]
