@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import sys
 import time
@@ -47,6 +48,34 @@ def _command_line(argv: Sequence[str] | None) -> str:
     return "jaxbt " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
 
 
+def _output_folder(path: str | Path) -> Path:
+    """The results folder, created now (before any training) so that a bad path fails first."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise CommandError(f"--out {out}: cannot be created ({err.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise CommandError(f"--out {out}: is not writable")
+    return out
+
+
+def _policy_file(path: str) -> Path:
+    """A policy checkpoint given on the command line, opened and verified before any training."""
+    from train.io.checkpoint import read_checkpoint_info
+
+    info = read_checkpoint_info(path)
+    if info["kind"] != "params":
+        raise CommandError(f"{path}: holds a {info['kind']}, not a policy's parameters")
+    return Path(path)
+
+
+class CommandError(ValueError):
+    """A command line that cannot work (a bad path, conflicting options)."""
+
+
 def _print_table(rows: list[dict[str, Any]]) -> None:
     from train.thesis.report import table_markdown
 
@@ -62,14 +91,15 @@ def cmd_demo(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     from train.thesis import exp1 as ex
 
     budget = _budget(args, "demo")
-    out = Path(args.out)
+    out = _output_folder(args.out)
     print(f"Training '{DEMO_CONFIGS[0]}' through Figure 15 for {budget.total_steps:,} world ticks "
           f"({budget.num_worlds} worlds at once; the thesis trained 25,000 ticks of one world), "
           f"then {budget.eval_episodes} evaluation missions each for it, Manual and Random.",
           flush=True)
     start = time.perf_counter()
     rows = ex.run_experiment("exp1", out, budget, DEMO_CONFIGS, args.seed, _overrides(args),
-                             progress=not args.no_progress, command=_command_line(argv))
+                             progress=not args.no_progress, command=_command_line(argv),
+                             resume=args.resume)
     print(f"\nDone in {time.perf_counter() - start:.0f} s; results in {out}/\n")
     _print_table(rows)
     learned, manual = rows[0]["reward"]["mean"], rows[1]["reward"]["mean"]
@@ -139,13 +169,12 @@ def cmd_train(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
     config = ex.configuration(args.configuration)
     if not config.learned:
-        print(f"error: {config.name!r} is not trained; use `jaxbt eval --manual/--random`",
-              file=sys.stderr)
-        return 2
+        raise CommandError(f"{config.name!r} is not trained; use `jaxbt eval --manual/--random`")
     budget = _budget(args, "quick")
-    out = Path(args.out) if args.out else Path("results") / config.slug
+    out = _output_folder(args.out if args.out else Path("results") / config.slug)
     rows = ex.run_experiment("exp1", out, budget, [config.name], args.seed, _overrides(args),
-                             progress=not args.no_progress, command=_command_line(argv))
+                             progress=not args.no_progress, command=_command_line(argv),
+                             resume=args.resume)
     _print_table(rows)
     print(f"policy: {out / 'checkpoints' / (config.slug + '.jbt')}")
     return 0
@@ -157,10 +186,11 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     if args.name in ("exp2", "exp3"):
         return cmd_experiment23(args, argv)
     budget = _budget(args, "full")
-    out = Path(args.out) if args.out else Path("results") / args.name
+    out = _output_folder(args.out if args.out else Path("results") / args.name)
     configs = args.only.split(",") if args.only else None
     rows = ex.run_experiment(args.name, out, budget, configs, args.seed, _overrides(args),
-                             progress=not args.no_progress, command=_command_line(argv))
+                             progress=not args.no_progress, command=_command_line(argv),
+                             resume=args.resume)
     print()
     _print_table(rows)
     print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
@@ -173,14 +203,19 @@ def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> in
     from train.thesis import exp2, exp3
 
     budget = _budget(args, "full")
-    out = Path(args.out) if args.out else Path("results") / args.name
+    checkpoint = None if args.checkpoint is None else _policy_file(args.checkpoint)
+    out = _output_folder(args.out if args.out else Path("results") / args.name)
     configs = args.only.split(",") if args.only else None
     common = dict(budget=budget, configs=configs, seed=args.seed,
                   progress=not args.no_progress, command=_command_line(argv))
     if args.name == "exp2":
-        rows = exp2.run_exp2(out, checkpoint=args.checkpoint, **common)
+        rows = exp2.run_exp2(out, checkpoint=checkpoint, resume=args.resume, **common)
         claims = exp2.claims_markdown(rows)
     else:
+        if args.resume:
+            raise CommandError("exp3 cannot --resume yet (its Combined row needs the earlier "
+                               "rows' policies in memory); its table is still written after "
+                               "every row")
         rows = exp3.run_exp3(out, **common)
         claims = exp3.claims_markdown(rows)
     print()
@@ -202,9 +237,7 @@ def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     fixed = [n for n, on in (("Manual", args.manual), ("Random", args.random),
                              ("Random multi", args.random_multi)) if on]
     if bool(fixed) == bool(args.checkpoint) or len(fixed) > 1:
-        print("error: give one of a checkpoint path, --manual, --random, --random-multi",
-              file=sys.stderr)
-        return 2
+        raise CommandError("give one of a checkpoint path, --manual, --random, --random-multi")
     key = jax.random.key(args.seed)
     if fixed:
         config = ex.configuration(fixed[0])
@@ -212,7 +245,8 @@ def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
                                    key)
         row = ex.ConfigurationResult(config, result).row()
     else:
-        config, trainer, params = ex.load_policy(args.checkpoint)
+        config, trainer, params = ex.load_policy(args.checkpoint,
+                                                 worlds=exp1_worlds(_overrides(args)))
         result = ex.evaluate_policy(trainer, {ex.FIGHT_NODE: params}, args.episodes or 50,
                                     key, args.eval_mode)
         row = ex.ConfigurationResult(config, result).row()
@@ -230,7 +264,7 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
                    help=f"training budget preset (default {default})")
     p.add_argument("--steps", type=_positive, default=None, help="world ticks per configuration")
     p.add_argument("--worlds", type=_positive, default=None, help="worlds trained in parallel")
-    p.add_argument("--episodes", type=int, default=None, help="evaluation missions (50)")
+    p.add_argument("--episodes", type=_positive, default=None, help="evaluation missions (50)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-mode", choices=("predict", "as_trained", "greedy"), default=None,
                    help="how learned nodes act in evaluation (default predict: softmax "
@@ -238,11 +272,15 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--sim-defaults", action="store_true",
                    help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--resume", action="store_true",
+                   help="continue a cut run in the same --out from its first unfinished row")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxbt", description=(
         "Behavior trees with learning nodes, trained in a JAX simulator (Experiment 1)."))
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error instead of one line")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("demo", help="train DQN 5 obs; print its table beside Manual and Random")
@@ -277,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--manual", action="store_true", help="Figure 13")
     p.add_argument("--random", action="store_true", help="Figure 15 with a uniform policy")
     p.add_argument("--random-multi", action="store_true", help="as --random, MultiDiscrete")
-    p.add_argument("--episodes", type=int, default=None)
+    p.add_argument("--episodes", type=_positive, default=None, help="missions (50)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--sim-defaults", action="store_true")
     p.add_argument("--json", action="store_true", help="also print the row as JSON")
@@ -289,21 +327,37 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _positive(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
 
 
+EXPECTED_ERRORS: tuple[type[BaseException], ...] = (ValueError, TypeError, OSError,
+                                                    FloatingPointError, KeyError)
+"""Errors a user's input can cause (bad settings, checkpoint and scenario errors, files, a
+non-finite run): one line and exit code 2; anything else is a bug and keeps its traceback."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `jaxbt` script."""
-    from train.thesis.budgets import ExperimentError
-
     args = build_parser().parse_args(argv)
     try:
         return int(args.run(args, argv) or 0)
-    except ExperimentError as err:
-        print(f"error: {err}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except EXPECTED_ERRORS as err:
+        if args.debug:
+            raise
+        message = str(err) if not isinstance(err, KeyError) else f"missing key {err}"
+        if isinstance(err, OSError) and err.filename is not None:
+            message = f"{err.filename}: {err.strerror}"
+        print(f"error: {message.splitlines()[0] if message else type(err).__name__} "
+              "(--debug for the traceback)", file=sys.stderr)
         return 2
 
 

@@ -22,6 +22,7 @@ after each tick (`train.nodes.evaluate`), and writes the results folder:
 
 from __future__ import annotations
 
+import json
 import re
 import time
 from collections.abc import Callable, Mapping
@@ -426,13 +427,29 @@ def save_policy(path: str | Path, config: Configuration, trainer: TreeTrainer, p
 
 def load_policy(path: str | Path, budget: str | Budget = "tiny",
                 worlds: SimWorlds | None = None) -> tuple[Configuration, TreeTrainer, Any]:
-    """(configuration, trainer, the node's parameters) of a policy saved by `save_policy`;
-    the trainer's tree and worlds are rebuilt from the saved configuration and overrides."""
+    """(configuration, trainer, the node's parameters) of a policy saved by `save_policy`.
+
+    The file is untrusted: it names its configuration (which must be one of Table 3's), but
+    the arena comes from the caller (`worlds`, default Experiment 1's), never from the file; a
+    file whose recorded arena overrides differ from those of `worlds` is refused, naming them.
+    """
     meta = read_checkpoint_info(path)["meta"]
-    if "configuration" not in meta:
+    if not isinstance(meta.get("configuration"), str):
         raise ExperimentError(f"{path}: not a policy saved by an experiment (no configuration)")
     config = configuration(meta["configuration"])
-    worlds = worlds or exp1_worlds(meta.get("overrides"))
+    if not config.learned:
+        raise ExperimentError(f"{path}: records configuration {config.name!r}, which has no "
+                              "learned policy")
+    worlds = worlds or exp1_worlds()
+    recorded = meta.get("overrides")
+    if recorded is not None and json.loads(json.dumps(recorded)) != json.loads(
+            json.dumps(dict(worlds.overrides))):
+        differ = sorted(set(recorded) ^ set(worlds.overrides) | {
+            k for k in set(recorded) & set(worlds.overrides) if recorded[k] != worlds.overrides[k]})
+        raise ExperimentError(
+            f"{path}: trained in an arena with overrides {recorded}, asked to evaluate in one "
+            f"with {dict(worlds.overrides)} (differing: {differ}); pass the arena the policy "
+            "was trained in (e.g. --sim-defaults) or retrain")
     trainer = make_tree_trainer(learning_setup(config, budget, worlds))
     return config, trainer, load_node_params(path, trainer, FIGHT_NODE)
 
@@ -440,13 +457,18 @@ def load_policy(path: str | Path, budget: str | Budget = "tiny",
 def run_configurations(configs: SequenceT[Configuration], budget: str | Budget, key: jax.Array,
                        worlds: SimWorlds | None = None, out_dir: str | Path | None = None,
                        progress: bool = True,
-                       on_result: Callable[[ConfigurationResult], None] | None = None
-                       ) -> list[ConfigurationResult]:
-    """Train (where learned) and evaluate each configuration, one key each."""
+                       on_result: Callable[[ConfigurationResult], None] | None = None,
+                       finished: SequenceT[Any] = ()) -> list[Any]:
+    """Train (where learned) and evaluate each configuration, one key each; the first
+    `len(finished)` are taken from `finished` (a resumed run), their keys still drawn."""
     budget = budget_of(budget)
     worlds = worlds or exp1_worlds()
     results = []
-    for config, k in zip(configs, jax.random.split(key, len(configs)), strict=True):
+    for i, (config, k) in enumerate(zip(configs, jax.random.split(key, len(configs)),
+                                        strict=True)):
+        if i < len(finished):
+            results.append(finished[i])
+            continue
         if config.learned:
             r = train_configuration(config, budget, k, worlds, out_dir, progress)
         else:
@@ -461,9 +483,10 @@ def run_configurations(configs: SequenceT[Configuration], budget: str | Budget, 
 def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = "full",
                    configs: SequenceT[str] | None = None, seed: int = 0,
                    overrides: Mapping[str, Any] | None = None, progress: bool = True,
-                   command: str | None = None) -> list[dict[str, Any]]:
+                   command: str | None = None, resume: bool = False) -> list[dict[str, Any]]:
     """Run an experiment (all its configurations, or the named ones) and write its results
-    folder (see the module docstring). Returns the table rows."""
+    folder (see the module docstring) after every row. Returns the table rows. `resume`
+    continues a cut run in the same folder from its first unfinished row."""
     chosen = (experiment_configurations(experiment) if configs is None
               else tuple(configuration(n, experiment) for n in configs))
     budget = budget_of(budget)
@@ -474,7 +497,8 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
             "overrides": dict(EXP1_OVERRIDES if overrides is None else overrides),
             "budget": budget.__dict__, "seed": seed, "command": command}
 
-    done: list[ConfigurationResult] = []
+    finished = report.resumed(out, meta, [c.name for c in chosen], resume)
+    done: list[Any] = list(finished)
 
     def record(r: ConfigurationResult) -> None:
         done.append(r)
@@ -485,7 +509,7 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
               f"({r.training_steps} training ticks, {r.train_seconds:.0f} s)", flush=True)
 
     results = run_configurations(chosen, budget, jax.random.key(seed), worlds, out, progress,
-                                 record)
+                                 record, finished)
     return [r.row() for r in results]
 
 

@@ -141,31 +141,44 @@ def reuse_checkpoint(out: Path, budget: Budget, key, progress: bool) -> Path:
     """Train Experiment 1's "DQN 8 move stop" with its own runner (its arena) into
     `out/exp1_source/` (unless there already) and return the policy file."""
     source = exp1.configuration(REUSE_SOURCE)
-    path = out / "exp1_source" / "checkpoints" / f"{source.slug}.jbt"
+    path = reuse_path(out)
     if path.exists():  # an earlier run of this folder trained it already
         return path
     exp1.train_configuration(source, budget, key, exp1_worlds(), out / "exp1_source", progress)
     return path
 
 
+def reuse_path(out: Path) -> Path:
+    """Where `reuse_checkpoint` puts the policy it trains."""
+    return out / "exp1_source" / "checkpoints" / f"{exp1.configuration(REUSE_SOURCE).slug}.jbt"
+
+
 def run_exp2(out_dir: str | Path, budget: str | Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0,
              checkpoint: str | Path | None = None, progress: bool = True,
-             command: str | None = None, training: rows.NodeTraining = rows.NodeTraining()
-             ) -> list[dict[str, Any]]:
-    """Run Experiment 2 and write its results folder; returns the table rows. The reused
-    policy (trained by Experiment 1's runner unless `checkpoint` is given) keeps Experiment 1's
-    settings; the nodes trained here use `training`."""
+             command: str | None = None, training: rows.NodeTraining = rows.NodeTraining(),
+             resume: bool = False) -> list[dict[str, Any]]:
+    """Run Experiment 2 and write its results folder after every row; returns the table rows.
+    The reused policy (trained by Experiment 1's runner unless `checkpoint` is given) keeps
+    Experiment 1's settings; the nodes trained here use `training`. `resume` continues a cut
+    run in the same folder from its first unfinished row."""
     budget = budget_of(budget)
     chosen = configurations(configs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     worlds = exp2_worlds()
     k_source, k_rows = jax.random.split(jax.random.key(seed))
-    if checkpoint is None and any(c.kind == "reuse" for c in chosen):
+    reusing = any(c.kind == "reuse" for c in chosen)
+    source = checkpoint if checkpoint is not None or not reusing else reuse_path(out)
+    meta = exp2_meta(budget, seed, source, command, training)
+    finished = report.resumed(out, meta, [c.name for c in chosen], resume)
+    if checkpoint is None and any(c.kind == "reuse" for c in chosen[len(finished):]):
         checkpoint = reuse_checkpoint(out, budget, k_source, progress)
-    log, results = rows.printer(progress), []
-    for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
+    log, results = rows.printer(progress), list(finished)
+    for i, (config, k) in enumerate(zip(chosen, jax.random.split(k_rows, len(chosen)),
+                                        strict=True)):
+        if i < len(finished):
+            continue
         if config.kind == "dqn":
             r, _ = rows.train_row(config, worlds, budget, k, out, progress, typed=False,
                                   training=training)
@@ -181,7 +194,7 @@ def run_exp2(out_dir: str | Path, budget: str | Budget = "full",
             r = rows.fixed_row(config, worlds, budget.eval_episodes, k, typed=False)
         log(r)
         results.append(r)
-    report.write_results(out, results, exp2_meta(budget, seed, checkpoint, command, training))
+        report.write_results(out, results, meta)  # after every row: a cut run keeps its rows
     return [r.row() for r in results]
 
 

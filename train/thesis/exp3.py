@@ -293,9 +293,10 @@ def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
                                   training=training)
         log(r)
         results.append(r)
-    report.write_results(out, results, exp3_meta(budget, seed, command, steps_factor, sampling,
-                                                 weights, lengths, training))
-    write_per_type(out, results)
+        # after every row, so that a cut run keeps what it finished
+        report.write_results(out, results, exp3_meta(budget, seed, command, steps_factor,
+                                                     sampling, weights, lengths, training))
+        write_per_type(out, results)
     return [r.row() for r in results]
 
 

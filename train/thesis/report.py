@@ -1,16 +1,20 @@
 """An experiment's results folder: the table (Markdown and JSON), per-mission results, learning
-curves (Figure 16) and per-mission box plots (Figures 17-19)."""
+curves (Figure 16) and per-mission box plots (Figures 17-19), written after every row; and the
+rows a cut run finished, read back so that `--resume` continues it."""
 
 from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from train.io.plots import new_figure, plot_learning_curve, save_figure
+from train.nodes.evaluate import EvalResult
 
 METRICS = ("reward", "health", "steps")
 _TITLES = {"reward": "Reward", "health": "Health remaining", "steps": "Step count"}
@@ -115,7 +119,12 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
                                                              "evaluation over missions"))
     episodes = {r.config.name: {m: np.asarray(getattr(r.evaluation, m)).tolist()
                                 for m in (*METRICS, "terminated")} for r in results}
+    for r in results:
+        if getattr(r, "types", None) is not None:
+            episodes[r.config.name]["types"] = np.asarray(r.types).tolist()
     paths["episodes.json"].write_text(json.dumps(episodes) + "\n")
+    paths["curves.json"] = out / "curves.json"
+    paths["curves.json"].write_text(json.dumps({r.config.name: r.curve for r in results}) + "\n")
     curves = plot_curves(results, out / "learning_curves.png")
     if curves is not None:
         paths["learning_curves.png"] = curves
@@ -124,5 +133,75 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
     return paths
 
 
-__all__ = ["METRICS", "ordering_markdown", "plot_boxes", "plot_curves", "table_markdown",
-           "write_results"]
+RESUME_IGNORES = ("command",)
+"""table.json header fields that may differ between a cut run and the run resuming it."""
+
+
+@dataclass
+class StoredResult:
+    """A row a previous run finished, read back from its results folder (duck-types the
+    runners' results for `write_results`)."""
+
+    config: Any
+    evaluation: EvalResult
+    stored_row: dict[str, Any]
+    curve: dict[str, list[float]] = field(default_factory=dict)
+    types: np.ndarray | None = None
+    params: Any = None
+
+    def row(self) -> dict[str, Any]:
+        return self.stored_row
+
+
+def finished_rows(out: Path, meta: Mapping[str, Any]) -> list[StoredResult]:
+    """The rows of `out/table.json` (and their missions and curves), in order, when it was
+    written with the same settings as `meta` (`RESUME_IGNORES` aside); [] when there is none.
+    Refuses, naming the field, a folder written with other settings."""
+    out = Path(out)
+    table = out / "table.json"
+    if not table.exists():
+        return []
+    try:
+        saved = json.loads(table.read_text())
+        episodes = json.loads((out / "episodes.json").read_text())
+        curves_path = out / "curves.json"
+        curves = json.loads(curves_path.read_text()) if curves_path.exists() else {}
+    except (OSError, ValueError) as err:
+        raise ValueError(f"--resume: cannot read the results in {out} ({err})") from None
+    wanted = json.loads(json.dumps(dict(meta)))
+    for name, value in wanted.items():
+        if name not in RESUME_IGNORES and saved.get(name) != value:
+            raise ValueError(f"--resume: {table} was written with {name}={saved.get(name)!r}, "
+                             f"this run has {name}={value!r}; use another --out or the same "
+                             "settings")
+    done = []
+    for row in saved.get("rows", []):
+        name = row["configuration"]
+        if name not in episodes:
+            break
+        e = episodes[name]
+        evaluation = EvalResult(*(np.asarray(e[m], np.float64) for m in METRICS),
+                                np.asarray(e["terminated"], bool))
+        config = SimpleNamespace(name=name, kind=row.get("kind"))
+        types = np.asarray(e["types"]) if "types" in e else None
+        done.append(StoredResult(config, evaluation, row, curves.get(name, {}), types))
+    return done
+
+
+def resumed(out: Path, meta: Mapping[str, Any], names: Sequence[str], resume: bool
+            ) -> list[StoredResult]:
+    """The finished rows a run of the configurations `names` continues from: those of
+    `finished_rows` when `resume`, else none. Refuses a folder whose rows are not the first of
+    `names`, in order."""
+    if not resume:
+        return []
+    done = finished_rows(out, meta)
+    have = [r.config.name for r in done]
+    if have != list(names[:len(have)]):
+        raise ValueError(f"--resume: {Path(out) / 'table.json'} holds the rows {have}, which "
+                         f"do not begin this run's {list(names)}")
+    return done
+
+
+__all__ = ["METRICS", "RESUME_IGNORES", "StoredResult", "finished_rows", "ordering_markdown",
+           "plot_boxes", "plot_curves", "resumed", "table_markdown", "write_results"]
