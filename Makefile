@@ -8,10 +8,12 @@ export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS ?= 0.5
 
 .PHONY: demo test bench bench-quick lint venv
 
-$(STAMP): pyproject.toml
+# constraints.txt: the exact versions the tests ran with (`.venv/bin/pip freeze` without the
+# editable jaxbt line); pyproject.toml keeps compatible ranges.
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -26,9 +28,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 bench: $(STAMP)
-	$(BIN)/pip install -q -e ".[dev,bench]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[dev,bench]"
 	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
 
 bench-quick: $(STAMP)
-	$(BIN)/pip install -q -e ".[dev,bench]"
+	$(BIN)/pip install -q -c constraints.txt -e ".[dev,bench]"
 	for b in benchmarks/*.py; do $(BIN)/python $$b --quick || exit 1; done

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from jaxbt.guards import check_structure
 from jaxbt.nodes import (
     Action,
     BlackboardNode,
@@ -60,6 +61,7 @@ class Row:
 def rows(tree: Any) -> list[Row]:
     """The nodes of a tree (a Node or a compiled tree) depth-first, the order of `trace` arrays."""
     root = _root(tree)
+    check_structure(root)
     out: list[Row] = []
 
     def visit(node: Node, path: str, depth: int, parent: int, last: bool) -> None:
@@ -297,14 +299,15 @@ def has_dot() -> bool:
 
 def render(tree: Any, trace: Any = None, world: int | tuple[int, ...] = 0,
            fmt: str = "png", title: str = "") -> bytes:
-    """The picture as PNG or SVG bytes, drawn by Graphviz's `dot` program."""
+    """The picture as PNG or SVG bytes, drawn by Graphviz's `dot` program, or by matplotlib
+    (jaxbt/draw.py) where `dot` is not installed."""
     if fmt not in ("png", "svg"):
         raise ValueError(f"fmt must be 'png' or 'svg', got {fmt!r}")
     program = shutil.which("dot")
     if program is None:
-        raise DotNotFoundError(
-            "the Graphviz program 'dot' is not installed (Debian: apt-get install graphviz); "
-            "use jaxbt.display.text() or dot() instead")
+        from jaxbt import draw
+
+        return draw.render(tree, trace, world, fmt, title)
     source = dot(tree, trace, world, title)
     done = subprocess.run([program, f"-T{fmt}"], input=source.encode(), capture_output=True,
                           check=False)
@@ -329,8 +332,8 @@ class Picture:
 
 def show(tree: Any, trace: Any = None, world: int | tuple[int, ...] = 0,
          title: str = "") -> Picture:
-    """A picture for notebooks: the coloured Graphviz PNG where possible, else the text."""
-    png = render(tree, trace, world, "png", title) if has_dot() else None
+    """A picture for notebooks: the coloured PNG (Graphviz's, else matplotlib's) and the text."""
+    png = render(tree, trace, world, "png", title)
     return Picture(text(tree, trace, world), png)
 
 

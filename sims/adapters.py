@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import functools
 from functools import partial
 from typing import Any
 
@@ -18,8 +19,6 @@ import gymnasium
 import jax
 import jax.numpy as jnp
 import numpy as np
-from brax.envs.base import Env as _BraxEnvBase
-from brax.envs.base import State as BraxState
 from gymnasium.vector import AutoresetMode
 
 import sims
@@ -40,73 +39,88 @@ def _as_key(rng: jax.Array) -> jax.Array:
 
 
 # ----------------------------------------------------------------------------- brax
-class BraxEnv(_BraxEnvBase):
-    """A SimEnv as a brax `Env`. `pipeline_state` is the world; the step key rides in
-    `info["rng"]`. A Discrete action set takes either an integer action or a float vector of
-    `action_size` scores (argmax picks the action, so a policy's logits or a one-hot work).
-    `done` is 1.0 when the mission ended (terminated or truncated); `info["time_limit"]` tells
-    the time-limit endings apart."""
+# brax is imported on first use of BraxEnv / BraxState only: importing it prints "Failed to
+# import warp" lines from its optional back ends, and most users of sims never need it.
+@functools.cache
+def _brax_classes() -> tuple[type, type]:
+    from brax.envs.base import Env as _BraxEnvBase
+    from brax.envs.base import State as BraxState
 
-    def __init__(self, env: SimEnv | str = "skeleton_arena", params: Params | None = None):
-        self.env = SimEnv(env) if isinstance(env, str) else env
-        self.params = self.env.default_params if params is None else params
-        space = self.env.action_space(self.params)
-        if not isinstance(space, gymnasium.spaces.Discrete):
-            raise TypeError(f"BraxEnv: needs a Discrete action set, got {type(space).__name__}")
-        self._n_actions = int(space.n)
-        self._obs_size = int(np.prod(self.env.observation_space(self.params).shape))
+    class BraxEnv(_BraxEnvBase):
+        """A SimEnv as a brax `Env`. `pipeline_state` is the world; the step key rides in
+        `info["rng"]`. A Discrete action set takes either an integer action or a float vector of
+        `action_size` scores (argmax picks the action, so a policy's logits or a one-hot work).
+        `done` is 1.0 when the mission ended (terminated or truncated); `info["time_limit"]` tells
+        the time-limit endings apart."""
 
-    def reset(self, rng: jax.Array) -> BraxState:
-        key, rng = jax.random.split(_as_key(rng))
-        obs, world = self.env.reset(key, self.params)
-        zero = jnp.zeros((), jnp.float32)
-        metrics = {"damage_dealt": zero, "damage_taken": zero}
-        info = {"rng": rng, "time_limit": zero}
-        return BraxState(
-            pipeline_state=world, obs=obs, reward=zero, done=zero, metrics=metrics, info=info
-        )
+        def __init__(self, env: SimEnv | str = "skeleton_arena", params: Params | None = None):
+            self.env = SimEnv(env) if isinstance(env, str) else env
+            self.params = self.env.default_params if params is None else params
+            space = self.env.action_space(self.params)
+            if not isinstance(space, gymnasium.spaces.Discrete):
+                raise TypeError(f"BraxEnv: needs a Discrete action set, got {type(space).__name__}")
+            self._n_actions = int(space.n)
+            self._obs_size = int(np.prod(self.env.observation_space(self.params).shape))
 
-    def _action_index(self, action: jax.Array) -> jax.Array:
-        action = jnp.asarray(action)
-        if action.ndim == 0:
-            return action.astype(jnp.int32)
-        if action.shape != (self._n_actions,):
-            raise InvalidActionError(
-                f"BraxEnv.step: action must be an index or a vector of {self._n_actions} scores, "
-                f"got shape {action.shape}"
+        def reset(self, rng: jax.Array) -> BraxState:
+            key, rng = jax.random.split(_as_key(rng))
+            obs, world = self.env.reset(key, self.params)
+            zero = jnp.zeros((), jnp.float32)
+            metrics = {"damage_dealt": zero, "damage_taken": zero}
+            info = {"rng": rng, "time_limit": zero}
+            return BraxState(
+                pipeline_state=world, obs=obs, reward=zero, done=zero, metrics=metrics, info=info
             )
-        return jnp.argmax(action).astype(jnp.int32)
 
-    def step(self, state: BraxState, action: jax.Array) -> BraxState:
-        rng, key = jax.random.split(state.info["rng"])
-        obs, world, reward, terminated, truncated, info = self.env.step(
-            key, state.pipeline_state, self._action_index(action), self.params
-        )
-        metrics = {
-            "damage_dealt": info["damage_dealt"].astype(jnp.float32),
-            "damage_taken": info["damage_taken"].astype(jnp.float32),
-        }
-        new_info = {**state.info, "rng": rng, "time_limit": truncated.astype(jnp.float32)}
-        return state.replace(
-            pipeline_state=world,
-            obs=obs,
-            reward=reward,
-            done=(terminated | truncated).astype(jnp.float32),
-            metrics=metrics,
-            info=new_info,
-        )
+        def _action_index(self, action: jax.Array) -> jax.Array:
+            action = jnp.asarray(action)
+            if action.ndim == 0:
+                return action.astype(jnp.int32)
+            if action.shape != (self._n_actions,):
+                raise InvalidActionError(
+                    f"BraxEnv.step: action must be an index or a vector of {self._n_actions} "
+                    f"scores, got shape {action.shape}"
+                )
+            return jnp.argmax(action).astype(jnp.int32)
 
-    @property
-    def observation_size(self) -> int:
-        return self._obs_size
+        def step(self, state: BraxState, action: jax.Array) -> BraxState:
+            rng, key = jax.random.split(state.info["rng"])
+            obs, world, reward, terminated, truncated, info = self.env.step(
+                key, state.pipeline_state, self._action_index(action), self.params
+            )
+            metrics = {
+                "damage_dealt": info["damage_dealt"].astype(jnp.float32),
+                "damage_taken": info["damage_taken"].astype(jnp.float32),
+            }
+            new_info = {**state.info, "rng": rng, "time_limit": truncated.astype(jnp.float32)}
+            return state.replace(
+                pipeline_state=world,
+                obs=obs,
+                reward=reward,
+                done=(terminated | truncated).astype(jnp.float32),
+                metrics=metrics,
+                info=new_info,
+            )
 
-    @property
-    def action_size(self) -> int:
-        return self._n_actions
+        @property
+        def observation_size(self) -> int:
+            return self._obs_size
 
-    @property
-    def backend(self) -> str:
-        return "sims"
+        @property
+        def action_size(self) -> int:
+            return self._n_actions
+
+        @property
+        def backend(self) -> str:
+            return "sims"
+
+    return BraxEnv, BraxState
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("BraxEnv", "BraxState"):
+        return dict(zip(("BraxEnv", "BraxState"), _brax_classes(), strict=True))[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # ----------------------------------------------------------------------------- batched core

@@ -30,6 +30,7 @@ ESTIMATED_SECONDS = {
     "tests/train/test_thesis_trees.py": 60.0,
     "tests/train/test_exp2.py": 60.0,
     "tests/jaxbt/test_patterns.py": 55.0,
+    "tests/test_packaging.py": 50.0,
     "tests/sims/test_combat.py": 45.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[02_worlds]": 40.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[01_trees]": 20.0,

@@ -16,6 +16,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 import jaxbt as bt
+from jaxbt import kinds
 
 N_SLOTS = 64
 N_FIELDS = 4
@@ -61,6 +62,8 @@ PY_TREES_MAPS = [bt.Inverter, bt.RunningIsFailure, bt.RunningIsSuccess, bt.Failu
 
 COMPOSITES = ["seq", "fb", "par", "map"]
 EXTRA = ["repeat", "retry", "timeout", "guard", "sub", "lcontrol", "laction", "lmulti"]
+# BT.CPP's kinds (jaxbt/kinds.py)
+BTCPP = ["ifelse", "pmem", "seqmem", "runonce", "timelimit"]
 
 
 @st.composite
@@ -89,8 +92,22 @@ def _spec(draw: Any, budget: int, leaves: list[str], inner: list[str], maps: lis
         return ("par", m, children)
     if kind == "map":
         return ("map", draw(st.sampled_from(maps)), sub(rest))
-    if kind in ("repeat", "retry", "timeout"):
+    if kind in ("repeat", "retry", "timeout", "timelimit"):
         return (kind, draw(st.integers(1, 3)), sub(rest))
+    if kind == "ifelse":
+        n = draw(st.integers(2, 3))
+        return ("ifelse", draw(st.booleans()), [sub(max(1, rest // n)) for _ in range(n)])
+    if kind == "pmem":
+        children = split(rest)
+        n = len(children)
+        wait_all = draw(st.booleans())
+        succ = draw(st.sampled_from([-1] + list(range(1, n + 1))))
+        fail = draw(st.sampled_from([-1] + list(range(1, n + 1))))
+        return ("pmem", (succ, fail, wait_all), children)
+    if kind == "seqmem":
+        return ("seqmem", None, split(rest))
+    if kind == "runonce":
+        return ("runonce", sub(rest))
     if kind in ("guard", "sub"):
         return (kind, sub(rest))
     if kind == "lcontrol":
@@ -106,7 +123,7 @@ def _spec(draw: Any, budget: int, leaves: list[str], inner: list[str], maps: lis
 def tree_specs(max_nodes: int = 40) -> st.SearchStrategy:
     """Specs of up to ~max_nodes nodes using every node kind."""
     return st.integers(1, max_nodes).flatmap(
-        lambda b: _spec(b, LEAF_KINDS, COMPOSITES + EXTRA, STATUS_MAPS, True))
+        lambda b: _spec(b, LEAF_KINDS, COMPOSITES + EXTRA + BTCPP, STATUS_MAPS, True))
 
 
 def py_trees_specs(max_nodes: int = 40) -> st.SearchStrategy:
@@ -183,6 +200,17 @@ class TreeBuilder:
             return bt.Retry(self.build(spec[2]), spec[1])
         if kind == "timeout":
             return bt.Timeout(self.build(spec[2]), spec[1])
+        if kind == "timelimit":
+            return kinds.TimeLimit(self.build(spec[2]), spec[1])
+        if kind == "ifelse":
+            return kinds.IfThenElse([self.build(c) for c in spec[2]], memory=spec[1])
+        if kind == "pmem":
+            succ, fail, wait_all = spec[1]
+            return kinds.ParallelMemory([self.build(c) for c in spec[2]], succ, fail, wait_all)
+        if kind == "seqmem":
+            return kinds.SequenceWithMemory([self.build(c) for c in spec[2]])
+        if kind == "runonce":
+            return kinds.RunOnce(self.build(spec[1]))
         if kind == "guard":
             return bt.Guard(self.condition(), self.build(spec[1]))
         if kind == "sub":
@@ -210,3 +238,17 @@ class TreeBuilder:
         return [self.condition(),
                 bt.Feature(f"value{k}", lambda o, b, k=k: o["value"][k], box),
                 bt.Feature(f"status{k}", lambda o, b, k=k: o["status"][k] - 1, spaces.Discrete(3))]
+
+
+def btcpp_specs(max_nodes: int = 30) -> st.SearchStrategy:
+    """Specs built mostly from BT.CPP's kinds (jaxbt/kinds.py) over scheduled leaves."""
+    return st.integers(1, max_nodes).flatmap(
+        lambda b: _spec(b, PY_TREES_LEAF_KINDS, ["seq", "fb", "map"] + BTCPP, STATUS_MAPS, True))
+
+
+def py_trees_convertible_specs(max_nodes: int = 40) -> st.SearchStrategy:
+    """Specs of the py_trees kinds jaxbt.from_py_trees converts (adds Repeat, Retry and
+    PassThrough, written as SubTree, to py_trees_specs' kinds)."""
+    return st.integers(1, max_nodes).flatmap(
+        lambda b: _spec(b, PY_TREES_LEAF_KINDS, COMPOSITES + ["repeat", "retry", "sub"],
+                        PY_TREES_MAPS, False))
