@@ -21,6 +21,7 @@ from jaxbt.errors import (
     TreeError,
     UnknownEntryError,
 )
+from jaxbt.guards import constant_status, status_error
 from jaxbt.nodes import ActionResult, Condition, Feature
 
 
@@ -34,12 +35,22 @@ class LeafContext:
         self.known = {e.name: jax.ShapeDtypeStruct((), np.bool_) for e in entries}
         self.command = {k: _spec(v) for k, v in command.items()}
         self.cache: dict[str, Any] = {}
+        self.constant_status: dict[str, int] = {}  # actions whose status is a constant
+
+    def _record(self, path: str, out: Any) -> Any:
+        """Note an action's constant status (eval_shape's outputs lose the value)."""
+        if isinstance(out, ActionResult):
+            status = constant_status(out.status)
+            if status is not None:
+                self.constant_status[path] = status
+        return out
 
     def prefetch(self, leaves: list[tuple[str, Callable]]) -> None:
         """Trace many leaves in one eval_shape (much faster than one each for big trees).
         If any leaf fails, nothing is cached and `trace` finds the culprit leaf by leaf."""
         def run(obs, values, known):
-            return [fn(obs, BlackboardView(values, known, path)) for path, fn in leaves]
+            return [self._record(path, fn(obs, BlackboardView(values, known, path)))
+                    for path, fn in leaves]
         try:
             outs = jax.eval_shape(run, self.obs, self.values, self.known)
         except Exception:  # attributed to its leaf by `trace`
@@ -52,7 +63,7 @@ class LeafContext:
             return self.cache[path]
 
         def run(obs, values, known):
-            return fn(obs, BlackboardView(values, known, path))
+            return self._record(path, fn(obs, BlackboardView(values, known, path)))
         try:
             return jax.eval_shape(run, self.obs, self.values, self.known)
         except TreeError:
@@ -132,6 +143,10 @@ def check_action(ctx: LeafContext, path: str, fn: Callable) -> None:
             and np.dtype(status.dtype).kind in "iu"):
         raise ActionOutputError(
             path, f"an action's status must be an integer scalar, got {_describe(status)}")
+    if path in ctx.constant_status:
+        why = status_error(ctx.constant_status[path])
+        if why is not None:
+            raise ActionOutputError(path, why)
     if not isinstance(out.command, dict) or not isinstance(out.blackboard, dict):
         raise ActionOutputError(path, "an action's command and blackboard must be dicts")
     check_writes(ctx, path, out)

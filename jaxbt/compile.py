@@ -28,7 +28,8 @@ from jaxbt.checks import (
     check_feature,
     check_remember,
 )
-from jaxbt.errors import LearningNodeError
+from jaxbt.errors import ActionOutputError, LearningNodeError
+from jaxbt.guards import call_policy, invalid_status, params_for
 from jaxbt.layout import (
     LearningTrace,
     NodeInfo,
@@ -42,12 +43,13 @@ from jaxbt.learning import (
     Policy,
     action_nvec,
     default_policy,
-    flatten_observation,
     is_multi,
     observation_size,
+    observe_node,
 )
 from jaxbt.nodes import (
     Action,
+    ActionResult,
     Condition,
     Fallback,
     Forget,
@@ -65,7 +67,7 @@ from jaxbt.nodes import (
     Timeout,
 )
 from jaxbt.status import FAILURE, RUNNING, STATUS_DTYPE, SUCCESS
-from jaxbt.table import TABLE_MIN_NODES, TablePlan, UnsupportedError
+from jaxbt.table import TABLE_MIN_NODES, TablePlan
 from jaxbt.table import plan as table_plan
 from jaxbt.table import tick as table_tick
 
@@ -168,6 +170,7 @@ class CompiledTree:
     command_template: dict[str, jax.Array]
     policies: dict[str, Policy]
     table: TablePlan | None = None
+    default_policies: frozenset[str] = frozenset()  # nodes ticking the uniform default policy
 
     @property
     def learning_nodes(self) -> tuple[NodeInfo, ...]:
@@ -227,13 +230,29 @@ def compile(  # noqa: A001 - the contract names it compile
                 f"policies[{pname!r}]", f"no learning node is named {pname!r} "
                 f"(learning nodes: {sorted(learning_names)})")
     resolved = {}
+    defaults = set()
     for i in layout.learning:
         node = layout.nodes[i].node
         resolved[node.name] = policies.get(node.name) or default_policy(node)
+        if not policies.get(node.name):
+            defaults.add(node.name)
     if table is None:
         table = len(layout.nodes) >= TABLE_MIN_NODES
-    plan = table_plan(layout) if table else None
-    return CompiledTree(tree, name, layout.nodes, layout, template, resolved, plan)
+    # The table form needs leaves that leave the blackboard alone: decided here from each
+    # action's checked result, not while tracing.
+    plan = table_plan(layout) if table and not _writes_blackboard(ctx, layout) else None
+    return CompiledTree(tree, name, layout.nodes, layout, template, resolved, plan,
+                        frozenset(defaults))
+
+
+def _writes_blackboard(ctx: LeafContext, layout: TreeLayout) -> bool:
+    """Whether some action of the tree writes blackboard entries (its abstract result)."""
+    for info in layout.nodes:
+        if isinstance(info.node, Action):
+            out = ctx.trace(info.path, info.node.fn, "action")
+            if isinstance(out, ActionResult) and out.blackboard:
+                return True
+    return False
 
 
 def _check_node(ctx: LeafContext, info: NodeInfo) -> None:
@@ -295,6 +314,7 @@ class _Tick:
         # (node, "cursor" or "counter", slot, value if the node stays running)
         self.pending: list[tuple[int, str, int, Any]] = []
         self.learning: dict[str, LearningTrace] = {}
+        self.invalid: list[Bool] = [False] * n  # statuses / actions out of range (Trace.invalid)
         self._age_blackboard()
         self.keys = None
         if self.layout.learning:
@@ -333,15 +353,14 @@ class _Tick:
 
     def run(self) -> TickOut:
         if self.tree.table is not None:
-            try:
-                return self._run_table(self.tree.table)
-            except UnsupportedError:
-                pass  # an action writes the blackboard: only the scalar tick orders that
+            return self._run_table(self.tree.table)
         root = self.ev(0, True)
         status = jnp.asarray(root.code(), STATUS_DTYPE)
         return TickOut(status, dict(self.command), self._next_state(), self._trace())
 
     def _run_table(self, plan: TablePlan) -> TickOut:
+        invalid: list[Bool] = [False] * len(self.infos)
+
         def call(info: NodeInfo) -> tuple[Any, Mapping[str, Any]]:
             node = info.node
             if isinstance(node, Condition):
@@ -349,8 +368,14 @@ class _Tick:
                 return _where(c, SUCCESS, FAILURE), {}
             res = node.fn(self.obs, self.view(info.path))
             if res.blackboard:
-                raise UnsupportedError(info.path)
-            return jnp.asarray(res.status, jnp.int32), res.command
+                raise ActionOutputError(
+                    info.path, "writes the blackboard, which it did not when the tree was "
+                    "compiled (compile chose the table tick)")
+            status = jnp.asarray(res.status, jnp.int32)
+            invalid[info.index] = bad = invalid_status(res.status)
+            if bad is not False:  # out of range: FAILURE, as the scalar tick does
+                status = jnp.where(bad, jnp.int32(FAILURE), status)
+            return status, res.command
 
         status, command, cursor, ticked, codes = table_tick(
             plan, self.infos, self.state.cursor, call, self.command)
@@ -359,7 +384,8 @@ class _Tick:
             blackboard={k: jnp.asarray(v) for k, v in self.values.items()},
             known={k: jnp.asarray(v, bool) for k, v in self.known.items()},
             age={k: jnp.asarray(v, jnp.int32) for k, v in self.age.items()})
-        return TickOut(status, command, state, Trace(ticked, codes, {}))
+        return TickOut(status, command, state,
+                       Trace(ticked, codes, {}, _bit_vector(invalid) & ticked))
 
     def ev(self, i: int, mask: Bool) -> St:
         """Evaluate node i as if ticked, applying its effects under `mask`."""
@@ -379,6 +405,7 @@ class _Tick:
         if isinstance(node, Action):
             res = node.fn(self.obs, self.view(info.path))
             self._write(mask, res.command, res.blackboard)
+            self.invalid[i] = _and(mask, invalid_status(res.status))
             return _status_st(res.status)
         if isinstance(node, IsKnown):
             return St(self.known[node.entry], False)
@@ -410,6 +437,10 @@ class _Tick:
             return self._counted(i, node, kids[0], mask)
         if isinstance(node, LearningNode):
             return self._learning(i, info, node, kids, mask)
+        if hasattr(node, "state_slots"):  # the BT.CPP kinds of jaxbt/kinds.py
+            from jaxbt import _kinds_tick
+
+            return _kinds_tick.compiled(self, i, node, kids, mask)
         raise TypeError(f"{info.path}: cannot compile node kind {node.kind}")
 
     def _cursor(self, i: int) -> jax.Array:
@@ -479,16 +510,11 @@ class _Tick:
 
     def _learning(self, i: int, info: NodeInfo, node: LearningNode, kids: tuple[int, ...],
                   mask: Bool) -> St:
-        view = self.view(info.path)
-        values = [f.fn(self.obs, view) for f in node.observation]
-        obs_vec = flatten_observation(node, values)
-        flat_masks = _flat_masks(node)
-        action_mask = jnp.stack([
-            jnp.asarray(True) if m is None else jnp.asarray(m.fn(self.obs, view), bool)
-            for m in flat_masks])
+        obs_vec, action_mask = observe_node(node, self.obs, self.view(info.path))
         k = self.layout.learning.index(i)
-        params = _params_for(self.params, node.name)
-        action, extras = self.tree.policies[node.name](params, obs_vec, action_mask, self.keys[k])
+        params = _params_for(self.tree, self.params, node.name)
+        action, extras = call_policy(self.tree.policies[node.name], params, obs_vec,
+                                     action_mask, self.keys[k], node.name, info.path)
         action = jnp.asarray(action)
         nvec = action_nvec(node)
         multi = is_multi(node)
@@ -503,8 +529,12 @@ class _Tick:
         offsets = np.cumsum((0,) + nvec)
         group_sts = []
         ok: Bool = True
+        outside: Bool = False  # a choice outside the node's action space
         for g, n in enumerate(nvec):
             ok = _and(ok, jnp.any(action_mask[offsets[g]:offsets[g + 1]]))
+            a = action[g] if multi else action
+            outside = _or(outside, (a < 0) | (a >= n))
+        self.invalid[i] = _and(mask, _and(ok, outside))
         for g, n in enumerate(nvec):
             a = action[g] if multi else action
             succ: Bool = False
@@ -538,11 +568,15 @@ class _Tick:
         cursor: list[Any] = [None] * len(self.layout.cursor_slot)
         counter: list[Any] = [None] * len(self.layout.counter_slot)
         for i, kind, slot, value in self.pending:
+            if kind == "persist":  # kept across halts (kinds.SequenceWithMemory, RunOnce)
+                counter[slot] = jnp.asarray(value, jnp.int32)
+                continue
             target = cursor if kind == "cursor" else counter
             target[slot] = _where(alive(i), jnp.asarray(value, jnp.int32), jnp.int32(0))
         # Nodes under a statically unticked branch were never evaluated: they reset.
         cursor = [jnp.int32(0) if v is None else v for v in cursor]
-        counter = [jnp.int32(0) if v is None else v for v in counter]
+        counter = [self.state.counter[k] if v is None and k in self.layout.persistent
+                   else jnp.int32(0) if v is None else v for k, v in enumerate(counter)]
         return TreeState(
             cursor=_stack(cursor, jnp.int32),
             counter=_stack(counter, jnp.int32),
@@ -564,7 +598,7 @@ class _Tick:
             if node.name not in learning:
                 key = self.keys[self.layout.learning.index(i)]
                 learning[node.name] = _idle_learning_trace(self.tree, node, self.params, key)
-        return Trace(ticked, status, learning)
+        return Trace(ticked, status, learning, _bit_vector(self.invalid))
 
 
 def _bit_vector(flags: list[Bool]) -> jax.Array:
@@ -602,13 +636,10 @@ def _stack(xs: list[Any], dtype: Any) -> jax.Array:
     return jnp.stack([jnp.asarray(x, dtype) for x in xs])
 
 
-def _params_for(params: Any, name: str) -> Any:
-    if params is None:
-        return None
-    try:
-        return params[name]
-    except (KeyError, TypeError, IndexError):
-        return None
+def _params_for(tree: CompiledTree, params: Any, name: str) -> Any:
+    """`params[name]` for learning node `name` (jaxbt.guards.params_for: refuses by path)."""
+    path = next(tree.nodes[i].path for i in tree.layout.learning if tree.nodes[i].name == name)
+    return params_for(params, name, path, name not in tree.default_policies)
 
 
 def _idle_learning_trace(tree: CompiledTree, node: LearningNode, params: Any,
@@ -620,7 +651,7 @@ def _idle_learning_trace(tree: CompiledTree, node: LearningNode, params: Any,
     obs = jnp.zeros((d,), jnp.float32)
     mask = jnp.ones((sum(nvec),), bool)
     action, extras = jax.eval_shape(
-        policy, _params_for(params, node.name), obs, mask, key)
+        policy, _params_for(tree, params, node.name), obs, mask, key)
     zeros = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), extras)
     action = jnp.zeros(action.shape, jnp.int32)
     return LearningTrace(jnp.asarray(False), obs, action, mask, zeros)

@@ -62,3 +62,11 @@ class DuplicateNameError(TreeError):
 
 class LearningNodeError(TreeError):
     """A learning node is misconfigured (masks, observation features, policy output)."""
+
+
+class CyclicTreeError(TreeError):
+    """A node contains itself: the tree is not a tree (jaxbt.guards.check_structure)."""
+
+
+class TreeDepthError(TreeError):
+    """The tree is deeper than jaxbt.guards.MAX_DEPTH levels."""

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 
 from jaxbt.blackboard import Entry, check_entries
 from jaxbt.errors import DuplicateNameError, NotANodeError
+from jaxbt.guards import check_structure
 from jaxbt.nodes import Fallback, LearningNode, Node, Repeat, Retry, Sequence, Timeout
 
 
@@ -65,11 +66,15 @@ class LearningTrace(NamedTuple):
 
 class Trace(NamedTuple):
     """Per node (depth-first order of `nodes`): ticked this tick, and the status returned
-    (INVALID where not ticked); plus the learning nodes' traces by name."""
+    (INVALID where not ticked); plus the learning nodes' traces by name. `invalid` flags the
+    ticked nodes that returned an out-of-range value this tick (an action's traced status not
+    SUCCESS/FAILURE/RUNNING, a learning node's policy choosing outside its action space); they
+    tick as FAILURE. `trace.invalid.sum()` counts them."""
 
     ticked: jax.Array
     status: jax.Array
     learning: dict[str, LearningTrace]
+    invalid: Any = None  # bool[n]; None only where a Trace is built by hand
 
 
 class TickOut(NamedTuple):
@@ -90,6 +95,7 @@ class TreeLayout:
     counter_slot: dict[int, int]
     learning: tuple[int, ...]
     entries: tuple[Entry, ...]
+    persistent: frozenset[int] = frozenset()  # counter slots kept across halts
 
     def init_state(self) -> TreeState:
         """The state before the first tick: nothing running, every entry unknown."""
@@ -106,11 +112,13 @@ def build_layout(root: Node, entries: SequenceT[Entry] = ()) -> TreeLayout:
     """Walk the tree depth-first, naming each node's path and assigning state slots."""
     if not isinstance(root, Node):
         raise NotANodeError("root", f"the tree must be a Node, got {type(root).__name__}")
+    check_structure(root)  # cycles and depth, before the recursive walk below
     infos: list[NodeInfo] = []
     cursor: dict[int, int] = {}
     counter: dict[int, int] = {}
     learning: list[int] = []
     learning_names: dict[str, str] = {}
+    persistent: set[int] = set()
 
     def visit(node: Node, path: str, depth: int, parent: int) -> int:
         index = len(infos)
@@ -119,6 +127,13 @@ def build_layout(root: Node, entries: SequenceT[Entry] = ()) -> TreeLayout:
             cursor[index] = len(cursor)
         if isinstance(node, (Repeat, Retry, Timeout)):
             counter[index] = len(counter)
+        for slot in getattr(node, "state_slots", lambda: ())():  # jaxbt/kinds.py
+            if slot == "cursor":
+                cursor[index] = len(cursor)
+            else:
+                if slot == "persistent":
+                    persistent.add(len(counter))
+                counter[index] = len(counter)
         if isinstance(node, LearningNode):
             if node.name in learning_names:
                 raise DuplicateNameError(
@@ -134,4 +149,5 @@ def build_layout(root: Node, entries: SequenceT[Entry] = ()) -> TreeLayout:
         return index
 
     visit(root, "root", 0, -1)
-    return TreeLayout(tuple(infos), cursor, counter, tuple(learning), check_entries(entries))
+    return TreeLayout(tuple(infos), cursor, counter, tuple(learning), check_entries(entries),
+                      frozenset(persistent))

@@ -18,6 +18,7 @@ from jaxbt.errors import (
     NotANodeError,
     ThresholdError,
 )
+from jaxbt.guards import check_structure
 from jaxbt.status import FAILURE, RUNNING, SUCCESS
 
 ConditionFn = Callable[[Mapping[str, Any], Mapping[str, Any]], Any]
@@ -562,6 +563,7 @@ class LearningControl(LearningNode):
 
 def iter_nodes(root: Node) -> list[Node]:
     """All nodes of a tree in depth-first order (the order of a compiled tree's `nodes`)."""
+    check_structure(root)
     out: list[Node] = []
     stack = [root]
     while stack:

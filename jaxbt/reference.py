@@ -18,6 +18,7 @@ import numpy as np
 
 from jaxbt.blackboard import AGE_LIMIT, BlackboardView
 from jaxbt.compile import CompiledTree
+from jaxbt.guards import VALID_STATUSES, params_for
 from jaxbt.layout import LearningTrace, NodeInfo, TickOut, Trace, TreeState
 from jaxbt.learning import action_nvec, feature_spaces, is_multi, observation_size
 from jaxbt.nodes import (
@@ -101,6 +102,7 @@ class _RefTick:
             if e.forget_after is not None and self.age[e.name] >= e.forget_after:
                 self.known[e.name] = False
         self.returned: dict[int, int] = {}
+        self.invalid: set[int] = set()  # nodes that returned an out-of-range value
         self.learning: dict[str, LearningTrace] = {}
         self.keys = None
         if self.layout.learning:
@@ -131,6 +133,8 @@ class _RefTick:
         if isinstance(node, Action):
             res = node.fn(self.obs, self.view(info.path))
             self.write(res.command, res.blackboard)
+            if int(res.status) not in VALID_STATUSES:
+                self.invalid.add(i)
             return _status(res.status)
         if isinstance(node, IsKnown):
             return SUCCESS if self.known[node.entry] else FAILURE
@@ -197,6 +201,10 @@ class _RefTick:
             return s
         if isinstance(node, (LearningAction, LearningControl)):
             return self._learning(i, info, node, kids)
+        if hasattr(node, "state_slots"):  # the BT.CPP kinds of jaxbt/kinds.py
+            from jaxbt import _kinds_tick
+
+            return _kinds_tick.reference(self, i, node, kids)
         raise TypeError(f"{info.path}: unknown node kind {node.kind}")
 
     def _remember_cursor(self, i: int, node: Sequence | Fallback, j: int) -> None:
@@ -214,9 +222,8 @@ class _RefTick:
         else:
             mask = [m is None or bool(m.fn(self.obs, view)) for m in node.masks]
         k = self.layout.learning.index(i)
-        params = None
-        if self.params is not None and node.name in self.params:
-            params = self.params[node.name]
+        params = params_for(self.params, node.name, info.path,
+                            node.name not in self.ref.tree.default_policies)
         mask_arr = jnp.asarray(mask, bool)
         action, extras = self.ref.tree.policies[node.name](
             params, obs_vec, mask_arr, self.keys[k])
@@ -227,7 +234,11 @@ class _RefTick:
         if any(not any(mask[offsets[g]:offsets[g + 1]]) for g in range(len(nvec))):
             return FAILURE
         choices = [int(a) for a in np.atleast_1d(action)]
-        statuses = [self.tick(kids[offsets[g] + a]) for g, a in enumerate(choices)]
+        inside = [0 <= a < n for a, n in zip(choices, nvec, strict=True)]
+        if not all(inside):  # a group choosing outside its space fails (Trace.invalid)
+            self.invalid.add(i)
+        statuses = [self.tick(kids[offsets[g] + a]) if inside[g] else FAILURE
+                    for g, a in enumerate(choices)]
         if not is_multi(node):
             return statuses[0]
         if all(s == SUCCESS for s in statuses):
@@ -247,7 +258,7 @@ class _RefTick:
             if still_running[i]:
                 cursor[slot] = self.cursor[slot]
         for i, slot in self.layout.counter_slot.items():
-            if still_running[i]:
+            if still_running[i] or slot in self.layout.persistent:
                 counter[slot] = self.counter[slot]
         state = TreeState(
             cursor=np.asarray(cursor, np.int32),
@@ -261,6 +272,7 @@ class _RefTick:
             ticked=np.asarray([i in self.returned for i in range(n)]),
             status=np.asarray([self.returned.get(i, INVALID) for i in range(n)], np.int8),
             learning=self._learning_traces(),
+            invalid=np.asarray([i in self.invalid for i in range(n)]),
         )
         command = {k: np.asarray(v) for k, v in self.command.items()}
         return TickOut(np.int8(root), command, state, trace)
