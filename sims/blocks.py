@@ -37,25 +37,56 @@ def placement(
     grid: jax.Array, agent: Agent, aim: Aim, want: jax.Array, agent_box, mob_boxes, mob_alive
 ) -> tuple[jax.Array, jax.Array]:
     """Where the selected block would go (flat index) and whether placing it is legal: against the
-    aimed face, into air inside the grid, overlapping neither the agent nor a live mob."""
+    aimed face, into air inside the grid, overlapping neither the agent nor a live mob. A door
+    (`const.DOOR_HEIGHT` cells) also needs air above and a solid block below; being passable, it
+    may overlap bodies (as MC allows for blocks without a collision box)."""
     target = unflat_index(grid, jnp.maximum(aim.cell, 0)) + take(const.FACE_NORMALS, aim.face)
+    up = jnp.asarray([0, 1, 0], jnp.int32)
+    here, above, below = block_at(grid, jnp.stack([target, target + up, target - up]))  # 1 gather
     lo = target.astype(jnp.float32)
     hi = lo + 1.0
-    free_space = ~boxes_overlap(lo, hi, agent_box[0], agent_box[1])
-    mobs_clear = ~jnp.any(mob_alive & boxes_overlap(lo[None], hi[None], mob_boxes[0], mob_boxes[1]))
     item = agent.selected
+    passable = ~take(const.SOLID, item)  # item ids are their blocks' ids
+    free_space = passable | ~boxes_overlap(lo, hi, agent_box[0], agent_box[1])
+    mobs_clear = passable | ~jnp.any(
+        mob_alive & boxes_overlap(lo[None], hi[None], mob_boxes[0], mob_boxes[1])
+    )
+    door_fits = (item != const.Item.DOOR) | (
+        (above == const.Block.AIR) & (target[1] + 1 < grid.shape[1]) & take(const.SOLID, below)
+    )
     ok = (
         want
         & (aim.cell >= 0)
         & (aim.face > 0)
         & in_bounds(grid, target)
-        & (block_at(grid, target) == const.Block.AIR)
+        & (here == const.Block.AIR)
         & take(const.PLACEABLE, item)
         & (agent.inventory[item] >= 1)
         & free_space
         & mobs_clear
+        & door_fits
     )
     return flat_index(grid, target), ok
+
+
+def door_half(
+    grid: jax.Array, aim: Aim, mined: jax.Array, place_index: jax.Array, placed_door: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The second cell a door write touches: (flat index, block, do). Placing a door fills the cell
+    above the placed one; mining either half of a door clears the other (a DOOR cell with a DOOR
+    below it is an upper half). Both halves are passable, so no solid-column bit changes."""
+    _, Y, Z = grid.shape
+    cell = unflat_index(grid, jnp.maximum(aim.cell, 0))
+    up = jnp.asarray([0, 1, 0], jnp.int32)
+    below, above = block_at(grid, jnp.stack([cell - up, cell + up]))  # one gather
+    lower_is_door = (below == const.Block.DOOR) & (cell[1] > 0)
+    other = jnp.where(lower_is_door, aim.cell - Z, aim.cell + Z)
+    other_is_door = lower_is_door | ((above == const.Block.DOOR) & (cell[1] + 1 < Y))
+    mine_other = mined & (aim.block == const.Block.DOOR) & other_is_door
+    index = jnp.where(mined, other, place_index + Z)
+    value = jnp.where(mined, const.Block.AIR, const.Block.DOOR).astype(jnp.int32)
+    # fenced: computed once per world, not again for each blueprint cell and scatter operand
+    return fence(index), fence(value), fence(mine_other | (placed_door & ~mined))
 
 
 def spawn_drop(

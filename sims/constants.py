@@ -36,6 +36,7 @@ PITCH_LIMIT = 90.0  # MC pitch range [-90, 90], positive looks down
 
 # --- combat (MC 1.9+ attack cool-down) ---
 REACH = 3.5  # thesis: "A block needs to be within 3.5 distance units"; also `enemy in range?`
+SAFE_DISTANCE = 2.5  # thesis (trees.md, Experiment 1): `safe distance?` is enemy distance > 2.5
 ATTACK_REACH = 3.0  # MC survival entity reach from the eye
 ATTACK_COOLDOWN = (
     5.0  # MC: 20 / attack speed ticks; the empty hand's attack speed is 4/s (a sword's 1.6/s: 12.5)
@@ -91,6 +92,14 @@ PICKUP_REACH_Y = 0.5  # MC: and by 0.5 vertically
 ITEM_FALL_SPEED = (
     0.25  # choice: dropped items fall at a constant rate until resting on a solid block
 )
+DOOR_HEIGHT = 2  # MC: a door fills two cells, placed as its lower cell with the one above free
+
+# --- house building (Experiment 4) ---
+FIND_RADIUS = 16  # choice: cells from the eye's cell the Find scan searches (the house world: 24)
+DROP_NEAR = 8.0  # choice: blocks from the eye within which a dropped item "lies near"
+AT_TARGET = 0.5  # thesis: "At the target, meaning within 0.5 distance units" (horizontal, feet)
+LAYOUT_SEED = 0  # choice: `layout_seed` of the thesis's fixed world (its own seed is not given)
+NO_DISTANCE = 100.0  # choice: the distance reported when there is nothing of a kind to measure to
 
 
 class Block(IntEnum):
@@ -103,7 +112,8 @@ class Block(IntEnum):
     LOG = 4
     LEAVES = 5
     PLANKS = 6
-    DOOR = 7  # one block, always open (passable) - choice: MC's door is two blocks tall
+    DOOR = 7  # two cells high (both halves DOOR), always open (passable) - choice: MC's open door
+    # has a thin collision box
     WALL = 8  # unbreakable arena wall and obstacle (MC bedrock)
 
 

@@ -335,7 +335,7 @@ class SimEnv:
         self, key: jax.Array, state: World, action: jax.Array, params: Params
     ) -> tuple[jax.Array, World, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
         del key  # the world carries its own key; the protocol's key is for stochastic envs
-        world = sims.step(state, self.action_set.command(action), params)
+        world = sims.step(state, self.action_set.command(action), params, checked=True)
         obs = sims.observe(world, params)
         terminated, truncated = end_flags(world, params)
         info = {

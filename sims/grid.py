@@ -89,9 +89,17 @@ def solid_in_columns(columns: jax.Array, height: int, x, y, z) -> jax.Array:
 
 
 def write_block(
-    grid: jax.Array, columns: jax.Array, index: jax.Array, value: jax.Array, do: jax.Array
+    grid: jax.Array,
+    columns: jax.Array,
+    index: jax.Array,
+    value: jax.Array,
+    do: jax.Array,
+    also: tuple[jax.Array, jax.Array, jax.Array] | None = None,
 ) -> tuple[jax.Array, jax.Array]:
-    """`write_cell` that also updates the cell's bit in the column masks (`solid_columns`)."""
+    """`write_cell` that also updates the cell's bit in the column masks (`solid_columns`).
+    `also` = (index, value, do) writes a second cell in the same scatter (under vmap one scatter
+    costs far less than two); it must be passable before and after (its bit is left as it is):
+    a door's other half."""
     _, Y, Z = grid.shape
     x, y, z = index // (Y * Z), (index // Z) % Y, index % Z
     col = x * Z + z
@@ -102,39 +110,8 @@ def write_block(
     new = jnp.where(solid, old | bit, old & ~bit).astype(columns.dtype)
     target = jnp.where(do, col, flat.shape[0])
     columns = flat.at[target].set(new, mode="drop").reshape(columns.shape)
+    if also is not None:
+        index = jnp.stack([index, also[0]])
+        value = jnp.stack([value.astype(jnp.int32), also[1].astype(jnp.int32)])
+        do = jnp.stack([do, also[2]])
     return write_cell(grid, index, value, do), columns
-
-
-def _shift(window: jax.Array, shift: jax.Array, axis: int, fill: jax.Array, max_shift: int):
-    """window[i + shift] along `axis` for every i, `fill` where i + shift leaves the window."""
-    n = window.shape[axis]
-    out = jnp.broadcast_to(fill, window.shape)
-    for k in range(-max_shift, max_shift + 1):
-        moved = jnp.roll(window, -k, axis=axis)
-        i = jnp.arange(n) + k
-        ok = ((i >= 0) & (i < n)).reshape([-1 if a == axis else 1 for a in range(window.ndim)])
-        out = jnp.where(shift == k, jnp.where(ok, moved, fill), out)
-    return out
-
-
-def window_at(grid: jax.Array, corner: jax.Array, size: tuple[int, int, int]) -> jax.Array:
-    """Block ids (int32) of the box of cells [corner, corner + size), read with one slice; cells
-    outside the grid read as `block_at` does (WALL at the sides and below, AIR above)."""
-    X, Y, Z = grid.shape
-    start = jnp.stack([jnp.clip(corner[a], 0, grid.shape[a] - size[a]) for a in range(3)])
-    window = jax.lax.dynamic_slice(grid, (start[0], start[1], start[2]), size).astype(jnp.int32)
-    shift = corner - start
-    wall, air = jnp.int32(const.Block.WALL), jnp.int32(const.Block.AIR)
-    window = _shift(window, shift[0], 0, wall, 1)
-    window = _shift(window, shift[2], 2, wall, 1)
-    # below the floor: WALL; above the top: AIR
-    rows = corner[1] + jnp.arange(size[1])
-    fill = jnp.where(rows < 0, wall, air)[None, :, None]
-    inside = ((rows >= 0) & (rows < Y))[None, :, None]
-    moved = window
-    out = jnp.broadcast_to(fill, window.shape)
-    max_shift = size[1]
-    for k in range(-max_shift, max_shift + 1):
-        rolled = jnp.roll(moved, -k, axis=1)
-        out = jnp.where(shift[1] == k, jnp.where(inside, rolled, fill), out)
-    return out

@@ -13,16 +13,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from sims import constants as const
-from sims import worldgen
+from sims import house, worldgen
 from sims.arrows import arrows_in_flight
 from sims.grid import block_at, solid_columns
 from sims.state import Agent, Aim, Arrows, Drops, Events, Mobs, Params, StaticParams, World
 from sims.step import look
-
-
-class ScenarioError(ValueError):
-    """A scenario's parameters cannot work (raised when it is built)."""
-
+from sims.validate import ScenarioError, check_parameters
 
 _HOUSE_ORIGIN = (10, 4, 10)  # house_building: the blueprint's corner (x, ground y, z)
 _HOUSE_SIZE = 5
@@ -68,6 +64,7 @@ def make_scenario(name: str, **overrides: object) -> tuple[Params, StaticParams]
     if "grid_shape" in static_kw and "arena_size" not in static_kw:
         static_kw["arena_size"] = min(static_kw["grid_shape"][0], static_kw["grid_shape"][2])
     static = StaticParams(scenario=name, **static_kw)
+    check_parameters(static, Params(**params_kw))  # per-field rules: sims/validate.py
     validate(static, Params(**params_kw))
     cells, blocks = _blueprint_arrays(static)
     params = Params(**params_kw, blueprint_cells=cells, blueprint_blocks=blocks).as_arrays()
@@ -113,6 +110,8 @@ def validate(static: StaticParams, params: Params) -> None:
             raise ScenarioError(
                 f"{name}: blueprint block {i} has block id {b}, not a placeable block"
             )
+    ground = house.site(static.blueprint, static.grid_shape)[1] if static.terrain else 1
+    house.check_blueprint(static.blueprint, static.grid_shape, ground, name)  # legal order
     if static.pen and static.n_obstacles > (X - 4) * (Z - 4) - 60:
         raise ScenarioError(f"{name}: n_obstacles={static.n_obstacles} does not fit the arena")
     d = float(params.enemy_distance)
@@ -195,13 +194,11 @@ def _generate(key: jax.Array, params: Params, static: StaticParams):
     shape = static.grid_shape
     k_pos, k_grid = jax.random.split(key)
     if static.terrain:
-        x0, g, z0 = (
-            static.blueprint[0][:3] if static.blueprint else (shape[0] // 2, 4, shape[2] // 2)
-        )
-        size = _HOUSE_SIZE
-        site = (x0 - 2, z0 - 4, x0 + size + 1, z0 + size + 1)
+        site, g, start = house.site(static.blueprint, shape)
+        if static.layout_seed >= 0:  # a fixed layout, the same for every reset key
+            k_grid = jax.random.key(static.layout_seed)
         grid = worldgen.terrain_with_trees(k_grid, shape, site, g, static.n_trees)
-        agent = jnp.asarray([x0 + size / 2, g, z0 - 2.5])
+        agent = jnp.asarray(start)
         return (
             grid,
             agent,

@@ -198,6 +198,7 @@ class StaticParams:
     pen: bool = False  # the agent starts in a pen with a one-block rim
     n_trees: int = 0
     terrain: bool = False  # elevated terrain from a seeded generator
+    layout_seed: int = -1  # terrain and trees: from this seed when >= 0 (fixed), else the reset key
     blueprint: tuple[tuple[int, int, int, int], ...] = ()  # (x, y, z, block), in placement order
     start_items: tuple[tuple[int, int], ...] = ()  # (item, count) in the inventory at the start
 

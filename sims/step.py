@@ -15,6 +15,7 @@ from sims import blocks
 from sims import constants as const
 from sims import mobs as mobs_lib
 from sims.agent import apply_settings, apply_turning, eye, walk
+from sims.checked import check_command
 from sims.combat import apply_damage, cooldown_scale, knockback_velocity
 from sims.commands import Command
 from sims.crafting import craft
@@ -139,14 +140,22 @@ def _advance(world: World, command: Command, params: Params) -> World:
         agent = agent.replace(inventory=inventory)
         write_index = jnp.where(mined, aim.cell, place_index)
         write_value = jnp.where(mined, const.Block.AIR, agent.selected)
+        half_index, half_value, half_do = blocks.door_half(
+            world.grid, aim, mined, place_index, placed & (agent.selected == const.Item.DOOR)
+        )
         grid, columns = write_block(
             world.grid, world.columns, write_index, write_value,
             (mined | placed) & ~world.mission_over,
+            also=(half_index, half_value, half_do & ~world.mission_over),  # a door's other half
         )
         bp_match = params.blueprint_cells == write_index
         blueprint_done = jnp.where(
             bp_match & (mined | placed), params.blueprint_blocks == write_value,
             world.blueprint_done,
+        )
+        blueprint_done = jnp.where(
+            (params.blueprint_cells == half_index) & half_do,
+            params.blueprint_blocks == half_value, blueprint_done,
         )
 
     with jax.named_scope("walk"):
@@ -231,11 +240,22 @@ def empty_events() -> Events:
     return Events(damage_dealt=f, damage_taken=f, enemy_killed=b, agent_died=b, placed=b, mined=b)
 
 
-def step(world: World, command: Command, params: Params) -> World:
-    """Advance one world by one tick under `command` (a frozen world only clears its events)."""
+def step(world: World, command: Command, params: Params, *, checked: bool = False) -> World:
+    """Advance one world by one tick under `command` (a frozen world only clears its events).
+
+    `checked=True` (a Python bool, static under jit) first checks the command's fields by name
+    and neutralises non-finite values (`sims.checked.check_command`): for commands from outside
+    the project's trees. The default trusts the command."""
+    if checked:
+        command = check_command(command)
     new = _advance(world, command, params)
     with jax.named_scope("freeze"):
         frozen = world.mission_over
         old = world.replace(events=empty_events())
         old = old.replace(grid=new.grid, columns=new.columns)  # writes already skip frozen worlds
         return jax.tree.map(lambda a, b: jnp.where(frozen, a, b), old, new)
+
+
+def checked_step(world: World, command: Command, params: Params) -> World:
+    """`step(world, command, params, checked=True)`, as a plain function to jit or vmap."""
+    return step(world, command, params, checked=True)

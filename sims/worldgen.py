@@ -143,11 +143,13 @@ def terrain_with_trees(
 def house_blueprint(
     x0: int, y0: int, z0: int, size: int = 5, wall_height: int = 2, roof: bool = True
 ) -> tuple[tuple[int, int, int, int], ...]:
-    """A planks house on the square [x0, x0+size) x [z0, z0+size) on y0: walls with a door in
-    the middle of the -z wall, then a roof laid from the rim inward, so every block touches one
-    placed before it (or the ground)."""
+    """A planks house on the square [x0, x0+size) x [z0, z0+size) on y0: walls with a two-high
+    door in the middle of the -z wall (one entry, its lower cell; the cell above is the door's),
+    then a roof laid from the rim inward, so every block touches one placed before it (or the
+    ground)."""
     out = []
     door = (x0 + size // 2, y0, z0)
+    door_top = (door[0], y0 + 1, z0)
     ring = [
         (x, z)
         for x in range(x0, x0 + size)
@@ -156,6 +158,8 @@ def house_blueprint(
     ]
     for dy in range(wall_height):
         for x, z in ring:
+            if (x, y0 + dy, z) == door_top:
+                continue
             block = B.DOOR if (x, y0 + dy, z) == door else B.PLANKS
             out.append((x, y0 + dy, z, int(block)))
     if roof:

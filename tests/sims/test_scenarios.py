@@ -89,9 +89,10 @@ def test_house_blueprint_order_is_legal_and_terrain_has_trees():
         assert any(c in placed or grid[c] != 0 for c in support), (x, y, z)
         placed.add((x, y, z))
     kinds = [b for *_, b in static.blueprint]
-    assert kinds.count(const.Block.DOOR) == 1 and len(kinds) == 16 * 2 + 25
+    # two rings of 16 less the door's upper half (the door is two cells high), then the roof
+    assert kinds.count(const.Block.DOOR) == 1 and len(kinds) == 16 * 2 - 1 + 25
     walls_only, s2 = scenario("house_building", roof=False)
-    assert len(s2.blueprint) == 32
+    assert len(s2.blueprint) == 31
 
 
 def test_invalid_scenarios_are_refused_with_the_culprit_named():

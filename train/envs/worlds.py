@@ -109,6 +109,8 @@ class SimWorlds(WorldEnv):
 
     scenario: str | tuple[Any, Any] = "skeleton_arena"
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    checked: bool = True  # commands checked by field and non-finite values neutralised
+    # (`sims.checked`); the check costs about nothing, False skips it
     params: Any = field(init=False, repr=False)
     static: Any = field(init=False, repr=False)
     command: Mapping[str, jax.Array] = field(init=False, repr=False)
@@ -150,7 +152,7 @@ class SimWorlds(WorldEnv):
 
         del key  # the world carries its own key
         params = self.params if params is None else params
-        world = sims.step(state, dict(command), params)
+        world = sims.step(state, dict(command), params, checked=self.checked)
         terminated, truncated = end_flags(world, params)
         return (sims.observe(world, params), world, jnp.zeros((), jnp.float32), terminated,
                 truncated, {})
