@@ -56,7 +56,7 @@ class TypedWorlds(SimWorlds):
         params = self.params if params is None else params
         k_type, k_world = jax.random.split(key)
         world = sims.reset(k_world, params, self.static, self._draw(k_type, ()))
-        return sims.observe(world, params), world
+        return self.observation(world, params), world
 
     def reset_done(self, key, pool, obs, state, done):
         """Replace each finished world by a pool world of a freshly drawn type (pool world i has
@@ -80,7 +80,7 @@ def rotation_reset(worlds: SimWorlds):
     def reset(key: jax.Array, n: int):
         def one(k: jax.Array, i: jax.Array):
             world = sims.reset(k, worlds.params, worlds.static, i % n_types)
-            return sims.observe(world, worlds.params), world
+            return worlds.observation(world, worlds.params), world
 
         return jax.vmap(one)(jax.random.split(key, n), jnp.arange(n, dtype=jnp.int32))
 

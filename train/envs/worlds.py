@@ -105,12 +105,15 @@ class FunctionalWorlds(WorldEnv):
 @dataclass(frozen=True, eq=False)
 class SimWorlds(WorldEnv):
     """One scenario of the simulator. `scenario` is a name (`sims.SCENARIOS`, with keyword
-    overrides in `overrides`) or a `(params, static)` pair from `sims.make_scenario`."""
+    overrides in `overrides`) or a `(params, static)` pair from `sims.make_scenario`.
+    `observe(world, params) -> dict` is what trees read (default `sims.observe`; e.g.
+    `sims.house.observe` adds the house-building keys)."""
 
     scenario: str | tuple[Any, Any] = "skeleton_arena"
     overrides: Mapping[str, Any] = field(default_factory=dict)
     checked: bool = True  # commands checked by field and non-finite values neutralised
     # (`sims.checked`); the check costs about nothing, False skips it
+    observe: Callable[[Any, Any], Obs] | None = None
     params: Any = field(init=False, repr=False)
     static: Any = field(init=False, repr=False)
     command: Mapping[str, jax.Array] = field(init=False, repr=False)
@@ -139,12 +142,18 @@ class SimWorlds(WorldEnv):
     def default_params(self) -> Any:
         return self.params
 
+    def observation(self, world: Any, params: Any) -> Obs:
+        """The observation dict of a world (`observe`, default `sims.observe`)."""
+        import sims
+
+        return (self.observe or sims.observe)(world, params)
+
     def reset(self, key: jax.Array, params: Any = None) -> tuple[Obs, Any]:
         import sims
 
         params = self.params if params is None else params
         world = sims.reset(key, params, self.static)
-        return sims.observe(world, params), world
+        return self.observation(world, params), world
 
     def step(self, key, state, command, params=None):
         import sims
@@ -154,14 +163,14 @@ class SimWorlds(WorldEnv):
         params = self.params if params is None else params
         world = sims.step(state, dict(command), params, checked=self.checked)
         terminated, truncated = end_flags(world, params)
-        return (sims.observe(world, params), world, jnp.zeros((), jnp.float32), terminated,
+        return (self.observation(world, params), world, jnp.zeros((), jnp.float32), terminated,
                 truncated, {})
 
     def make_pool(self, key: jax.Array, size: int, chunk: int = 64) -> Pool:
         import sims
 
         worlds = sims.make_pool(key, self.params, self.static, size, chunk)
-        obs = jax.vmap(sims.observe, in_axes=(0, None))(worlds, self.params)
+        obs = jax.vmap(self.observation, in_axes=(0, None))(worlds, self.params)
         return Pool(obs, worlds)
 
     def reset_done(self, key, pool, obs, state, done):
