@@ -34,7 +34,7 @@ SCENARIOS: dict[str, tuple[dict, dict]] = {
             n_trees=6,
             blueprint=worldgen.house_blueprint(*_HOUSE_ORIGIN, size=_HOUSE_SIZE),
         ),
-        dict(ends_on_enemy_death=False, time_limit=30000),
+        dict(ends_on_enemy_death=False, time_limit=30000, doors=True),
     ),
 }
 """name -> (StaticParams overrides, Params overrides)."""

@@ -163,12 +163,18 @@ class Params:
     ends_on_enemy_death: jax.Array | bool = True  # combat missions end when the enemy dies
     blueprint_cells: jax.Array | tuple = (-1,)  # flat grid indices in placement order, -1 padding
     blueprint_blocks: jax.Array | tuple = (0,)  # block id wanted at each blueprint cell
+    # static (closed over by jit): doors are two cells high; off, a door is one cell and the
+    # step skips the second write (the fight scenarios pay nothing for it)
+    doors: bool = struct.field(pytree_node=False, default=False)
 
     def as_arrays(self) -> Params:
         """The same parameters as jnp arrays with fixed dtypes (what `reset`/`step` trace)."""
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if not f.metadata.get("pytree_node", True):
+                out[f.name] = v
+                continue
             default = f.default
             if isinstance(default, tuple):
                 default = default[0]

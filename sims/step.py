@@ -140,23 +140,26 @@ def _advance(world: World, command: Command, params: Params) -> World:
         agent = agent.replace(inventory=inventory)
         write_index = jnp.where(mined, aim.cell, place_index)
         write_value = jnp.where(mined, const.Block.AIR, agent.selected)
-        half_index, half_value, half_do = blocks.door_half(
-            world.grid, aim, mined, place_index, placed & (agent.selected == const.Item.DOOR)
-        )
+        also = None
+        if params.doors:  # static: only scenarios with two-cell doors trace this
+            half_index, half_value, half_do = blocks.door_half(
+                world.grid, aim, mined, place_index, placed & (agent.selected == const.Item.DOOR)
+            )
+            also = (half_index, half_value, half_do & ~world.mission_over)  # the other half
         grid, columns = write_block(
             world.grid, world.columns, write_index, write_value,
-            (mined | placed) & ~world.mission_over,
-            also=(half_index, half_value, half_do & ~world.mission_over),  # a door's other half
+            (mined | placed) & ~world.mission_over, also=also,
         )
         bp_match = params.blueprint_cells == write_index
         blueprint_done = jnp.where(
             bp_match & (mined | placed), params.blueprint_blocks == write_value,
             world.blueprint_done,
         )
-        blueprint_done = jnp.where(
-            (params.blueprint_cells == half_index) & half_do,
-            params.blueprint_blocks == half_value, blueprint_done,
-        )
+        if params.doors:
+            blueprint_done = jnp.where(
+                (params.blueprint_cells == half_index) & half_do,
+                params.blueprint_blocks == half_value, blueprint_done,
+            )
 
     with jax.named_scope("walk"):
         agent = walk(columns, agent, command, params)
