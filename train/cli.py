@@ -185,6 +185,8 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
     if args.name in ("exp2", "exp3"):
         return cmd_experiment23(args, argv)
+    if args.name == "exp4":
+        return cmd_experiment4(args, argv)
     budget = _budget(args, "full")
     out = _output_folder(args.out if args.out else Path("results") / args.name)
     configs = args.only.split(",") if args.only else None
@@ -195,6 +197,24 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     _print_table(rows)
     print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
           "box_*.png, checkpoints/)")
+    return 0
+
+
+def cmd_experiment4(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    """Experiment 4 (`train.thesis.exp4`): Manual and Learned on the walls and the full house."""
+    from train.thesis import exp4
+
+    if args.only or args.resume or args.checkpoint:
+        raise CommandError("exp4 takes no --only, --resume or --checkpoint")
+    budget = _budget(args, "full")
+    name = "quick" if args.quick else (args.budget or "full")
+    out = _output_folder(args.out if args.out else Path("results") / "exp4")
+    rows = exp4.run_experiment(out, budget, args.seed, args.episodes or exp4.MISSIONS,
+                               progress=not args.no_progress, command=_command_line(argv),
+                               max_steps=exp4.EVAL_STEPS[name])
+    print()
+    print(exp4.table_markdown(rows))
+    print(f"results: {out}/ (table.md, table.json, curves.json, learning_curves.png)")
     return 0
 
 
@@ -300,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_train)
 
     p = sub.add_parser("experiment", help="run every configuration of an experiment")
-    p.add_argument("name", choices=("exp1", "exp2", "exp3"))
+    p.add_argument("name", choices=("exp1", "exp2", "exp3", "exp4"))
     p.add_argument("--checkpoint", default=None,
                    help="exp2: the Experiment 1 'DQN 8 move stop' policy to reuse (trained "
                         "first when not given)")

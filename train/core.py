@@ -30,6 +30,9 @@ class Transition:
     next_obs: jax.Array
     mask: jax.Array  # bool (..., n_logits): actions allowed at `obs`
     next_mask: jax.Array  # bool (..., n_logits): actions allowed at `next_obs`
+    # f32 (...): the bootstrap's discount where a transition spans several ticks (an option:
+    # gamma^k); None: one step, the learner's gamma
+    discount: jax.Array | None = None
 
 
 @dataclass(frozen=True)
@@ -76,13 +79,15 @@ def obs_size(space: gymnasium.spaces.Space) -> int:
     return int(np.prod(space.shape))
 
 
-def example_transition(obs_dim: int, spec: ActionSpec) -> Transition:
-    """Zeros shaped like one unbatched transition (what a replay buffer is allocated from)."""
+def example_transition(obs_dim: int, spec: ActionSpec, discounted: bool = False) -> Transition:
+    """Zeros shaped like one unbatched transition (what a replay buffer is allocated from);
+    `discounted` transitions carry their own discount (options spanning several ticks)."""
     obs = jnp.zeros((obs_dim,), jnp.float32)
     mask = jnp.ones((spec.n_logits,), bool)
     flag = jnp.zeros((), bool)
+    discount = jnp.ones((), jnp.float32) if discounted else None
     return Transition(obs, spec.example_action(), jnp.zeros((), jnp.float32), flag, flag, obs,
-                      mask, mask)
+                      mask, mask, discount)
 
 
 __all__ = ["ActionSpec", "PyTree", "Transition", "example_transition", "obs_size"]

@@ -89,9 +89,11 @@ class DQNConfig:
         """Steps of every environment per update (the rollout chunk's length)."""
         return self.train_freq
 
-    def learner(self, spec: ActionSpec, obs_size: int, reward_scale: float = 1.0) -> DQN:
-        """The DQN learner with these settings for one action space and observation size."""
-        return DQN(self, spec, obs_size, reward_scale)
+    def learner(self, spec: ActionSpec, obs_size: int, reward_scale: float = 1.0,
+                discounted: bool = False) -> DQN:
+        """The DQN learner with these settings for one action space and observation size;
+        `discounted`: its transitions carry their own discount (semi-MDP options)."""
+        return DQN(self, spec, obs_size, reward_scale, discounted)
 
     @property
     def num_updates(self) -> int:
@@ -215,10 +217,11 @@ def dqn_targets(
         next_online = networks.apply_mask(
             network.apply(jax.lax.stop_gradient(params), next_obs), batch.next_mask
         )
+    gamma = config.gamma if batch.discount is None else batch.discount
     targets = [
         losses.q_learning_target(
             batch.reward, batch.terminated, next_target[:, lo:hi],
-            None if next_online is None else next_online[:, lo:hi], config.gamma,
+            None if next_online is None else next_online[:, lo:hi], gamma,
         )
         for lo, hi in networks._slices(spec.nvec)
     ]
@@ -288,16 +291,17 @@ class DQN:
     name = "dqn"
 
     def __init__(self, config: DQNConfig, spec: ActionSpec, obs_size: int,
-                 reward_scale: float = 1.0) -> None:
+                 reward_scale: float = 1.0, discounted: bool = False) -> None:
         self.config, self.spec, self.obs_size = config, spec, int(obs_size)
         self.reward_scale = float(reward_scale)
+        self.discounted = bool(discounted)
         self.network = make_network(config, spec)
         self.tx = make_optimizer(config)
 
     def init(self, key: jax.Array, params: Any = None) -> LearnerState:
         if params is None:
             params = self.network.init(key, jnp.zeros((self.obs_size,), jnp.float32))
-        buffer = buffer_init(example_transition(self.obs_size, self.spec),
+        buffer = buffer_init(example_transition(self.obs_size, self.spec, self.discounted),
                              self.config.buffer_size)
         zero = jnp.zeros((), jnp.int32)
         return LearnerState(params, params, self.tx.init(params), buffer, zero, zero)

@@ -69,9 +69,10 @@ def q_learning_target(
     terminated: jax.Array,
     next_q_target: jax.Array,
     next_q_online: jax.Array | None,
-    gamma: float,
+    gamma: float | jax.Array,
 ) -> jax.Array:
-    """r + gamma * (1 - terminated) * Q_target(s', a*), per sub-action (last axis).
+    """r + gamma * (1 - terminated) * Q_target(s', a*), per sub-action (last axis); `gamma` may
+    be per sample (a semi-MDP transition of k ticks bootstraps with gamma^k).
 
     Double Q-learning picks a* with the online network (`next_q_online`); plain DQN (None) takes
     the target network's max. Q arrays are (..., n_actions) for one sub-action.

@@ -82,10 +82,14 @@ class PPOConfig:
         """Steps of every environment per update (the rollout chunk's length)."""
         return self.n_steps
 
-    def learner(self, spec: ActionSpec, obs_size: int, reward_scale: float = 1.0) -> PPO:
+    def learner(self, spec: ActionSpec, obs_size: int, reward_scale: float = 1.0,
+                discounted: bool = False) -> PPO:
         """The PPO learner with these settings for one action space and observation size
         (`reward_scale` is accepted for the common interface; PPO has no use for it)."""
         del reward_scale
+        if discounted:
+            raise ValueError("transitions spanning several ticks (option credit) need DQN; "
+                             "PPO's GAE works tick by tick")
         return PPO(self, spec, obs_size)
 
     def replace(self, **changes: Any) -> PPOConfig:

@@ -2,8 +2,8 @@
 
 Each update reports one int, `guard`: -1 while everything checked is finite, else the index of
 the first bad item in `guard_names(...)`'s order: world fields (at the chunk's end), then
-observation keys (at every tick, before finished worlds are reset), then each
-learning node's rewards and observations (named by the node) (only where the node was ticked). The host loop
+observation keys (at every tick, before finished worlds are reset), then each learning node's
+rewards and observations (named by the node; only where it was ticked). The host loop
 (`train.io.run`) turns it into an error that names the item and the update.
 """
 

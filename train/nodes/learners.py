@@ -24,6 +24,7 @@ from train.core import ActionSpec, Transition
 from train.nodes.rewards import RewardFn, TerminalFn
 
 NOT_TICKED_MODES = ("terminal", "truncate")
+CREDIT_MODES = ("tick", "option")
 
 
 class NodeLearnerError(ValueError):
@@ -49,6 +50,10 @@ class NodeLearner:
     - `reward_scale`: the node learns from `reward_scale * reward` (Table 2's +-1000 events
       make TD errors of thousands; scaled, they fit the Huber loss's linear-quadratic knee).
       Episode returns in the metrics stay in the reward's own units.
+    - `credit`: "tick" (a transition per tick, the thesis's) or "option" (DQN only: a choice
+      that keeps its RUNNING child is one semi-MDP transition until that child returns, with
+      gamma^k bootstrapping; see `train.nodes.rollout`), for learning control nodes whose
+      children run for many ticks.
     """
 
     algorithm: dqn.DQNConfig | ppo.PPOConfig
@@ -59,6 +64,7 @@ class NodeLearner:
     time_limit_bootstraps: bool = True
     init_params: Any = None
     reward_scale: float = 1.0
+    credit: str = "tick"
 
     def __post_init__(self) -> None:
         if not isinstance(self.algorithm, (dqn.DQNConfig, ppo.PPOConfig)):
@@ -73,6 +79,12 @@ class NodeLearner:
             raise NodeLearnerError(
                 f"NodeLearner.not_ticked must be one of {NOT_TICKED_MODES}, got "
                 f"{self.not_ticked!r}")
+        if self.credit not in CREDIT_MODES:
+            raise NodeLearnerError(
+                f"NodeLearner.credit must be one of {CREDIT_MODES}, got {self.credit!r}")
+        if self.credit == "option" and not isinstance(self.algorithm, dqn.DQNConfig):
+            raise NodeLearnerError("NodeLearner.credit='option' is semi-MDP Q-learning: it needs "
+                                   "a DQNConfig")
         if not (isinstance(self.reward_scale, (int, float)) and self.reward_scale > 0):
             raise NodeLearnerError(
                 f"NodeLearner.reward_scale must be a number > 0, got {self.reward_scale!r}")
@@ -117,7 +129,8 @@ class BoundLearner:
             self.config = cfg.replace(**tree_run)
         except ValueError as err:
             raise NodeLearnerError(f"learning node {name!r}: {err}") from err
-        self.algo: Learner = self.config.learner(self.spec, self.obs_size, learner.reward_scale)
+        self.algo: Learner = self.config.learner(self.spec, self.obs_size, learner.reward_scale,
+                                                 discounted=learner.credit == "option")
         self.network = self.algo.network
 
     # ------------------------------------------------------------ acting

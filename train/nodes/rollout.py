@@ -12,6 +12,14 @@ rollout chunks). A node's episode ends when:
 - the mission ends: terminated by an event, truncated at the time limit (bootstrapping from the
   node's observation of the final state, or terminated if `time_limit_bootstraps` is False).
 Finished worlds are replaced from a pool and their tree state is reset, inside the scan.
+
+A node with option credit (`NodeLearner.credit="option"`, semi-MDP Q-learning) treats each choice
+as an option: consecutive ticks in which it chose the same child and that child was RUNNING are
+one transition, from the tick of the choice to the tick after the child returned SUCCESS or
+FAILURE (or the node was not ticked, or re-chose another child, or the mission ended), with the
+discounted sum of the k ticks' rewards and the discount gamma^k for the bootstrap. In a reactive
+tree the node is asked again every tick; a re-choice of the running child continues the option,
+a different child cuts it there (bootstrapping from the state of the re-choice).
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from jaxbt.compile import CompiledTree
 from jaxbt.layout import TreeState
 from jaxbt.learning import can_act, observe_node
 from jaxbt.nodes import LearningNode
+from jaxbt.status import RUNNING, STATUS_DTYPE
 from train.core import Transition
 from train.envs.worlds import Pool, WorldEnv
 from train.nodes.learners import BoundLearner
@@ -45,11 +54,25 @@ class Pending:
     mask: jax.Array
     extras: Any
     reward: jax.Array
+    status: jax.Array  # what the node returned at tick t
     terminal: jax.Array  # the node's terminal function fired
     mission_terminated: jax.Array
     mission_truncated: jax.Array
     final_obs: jax.Array  # the node's observation of the state after the step (before reset)
     final_mask: jax.Array
+
+
+@struct.dataclass
+class Option:
+    """Per world, the option a node with option credit is running: the tick it was chosen in
+    (observation, action, mask, extras) and what it gathered before the pending tick."""
+
+    obs: jax.Array
+    action: jax.Array
+    mask: jax.Array
+    extras: Any
+    ret: jax.Array  # f32: discounted reward of the option's ticks before the pending one
+    discount: jax.Array  # f32: gamma^(those ticks)
 
 
 @struct.dataclass
@@ -64,6 +87,7 @@ class RolloutCarry:
     node_length: dict[str, jax.Array]
     mission_return: jax.Array  # f32 (N,) mission reward so far
     mission_length: jax.Array  # i32 (N,)
+    options: dict[str, Option] = struct.field(default_factory=dict)  # option-credit nodes
 
 
 @struct.dataclass
@@ -121,7 +145,7 @@ class TreeRollout:
         n = self.num_worlds
         obs, world = jax.vmap(self.env.reset)(jax.random.split(key, n))
         tree_state = jax.vmap(lambda _: self.tree.init())(jnp.arange(n))
-        pending = {}
+        pending, options = {}, {}
         # shapes of each node's trace (extras included) from one abstract tick
         shapes = jax.eval_shape(
             lambda o, s, k: self.tree.tick(act_params, s, o, k).trace.learning,
@@ -132,12 +156,16 @@ class TreeRollout:
             f = jnp.zeros((n,), bool)
             pending[name] = Pending(
                 valid=f, obs=lt.obs, action=lt.action, mask=lt.mask, extras=lt.extras,
-                reward=jnp.zeros((n,), jnp.float32), terminal=f, mission_terminated=f,
-                mission_truncated=f, final_obs=lt.obs, final_mask=lt.mask)
+                reward=jnp.zeros((n,), jnp.float32), status=jnp.zeros((n,), STATUS_DTYPE),
+                terminal=f, mission_terminated=f, mission_truncated=f, final_obs=lt.obs,
+                final_mask=lt.mask)
+            if self.learners[name].learner.credit == "option":
+                options[name] = Option(lt.obs, lt.action, lt.mask, lt.extras,
+                                       jnp.zeros((n,), jnp.float32), jnp.ones((n,), jnp.float32))
         zeros_f = {name: jnp.zeros((n,), jnp.float32) for name in self.learners}
         zeros_i = {name: jnp.zeros((n,), jnp.int32) for name in self.learners}
         return RolloutCarry(obs, world, tree_state, pending, zeros_f, zeros_i,
-                            jnp.zeros((n,), jnp.float32), jnp.zeros((n,), jnp.int32))
+                            jnp.zeros((n,), jnp.float32), jnp.zeros((n,), jnp.int32), options)
 
     def run(self, act_params: Any, carry: RolloutCarry, pool: Pool, key: jax.Array
             ) -> tuple[RolloutCarry, dict[str, NodeSteps], RolloutStats]:
@@ -156,15 +184,18 @@ class TreeRollout:
         mission_end = terminated | truncated
 
         paths = self._paths()
-        emitted, pending, node_return, node_length = {}, {}, {}, {}
+        emitted, pending, node_return, node_length, options = {}, {}, {}, {}, {}
         for name, learner in self.learners.items():
             lt = out.trace.learning[name]
             p = carry.pending[name]
             steps, ret, length = self._finish(learner, p, lt, carry.node_return[name],
                                               carry.node_length[name])
+            if name in carry.options:
+                steps, options[name] = self._finish_option(learner, p, lt, steps,
+                                                           carry.options[name])
             emitted[name] = steps
-            node_trace = NodeTrace(lt.ticked, out.trace.status[:, self._node_index(name)],
-                                   lt.action, out.trace)
+            status = out.trace.status[:, self._node_index(name)]
+            node_trace = NodeTrace(lt.ticked, status, lt.action, out.trace)
             spec = learner.learner
             reward = jax.vmap(spec.reward)(carry.obs, next_obs, node_trace).astype(jnp.float32)
             if spec.terminal is None:
@@ -176,7 +207,7 @@ class TreeRollout:
             )(next_obs, out.state)
             pending[name] = Pending(
                 valid=lt.ticked & can_act(lt.mask, learner.nvec), obs=lt.obs, action=lt.action,
-                mask=lt.mask, extras=lt.extras, reward=reward, terminal=term,
+                mask=lt.mask, extras=lt.extras, reward=reward, status=status, terminal=term,
                 mission_terminated=terminated, mission_truncated=truncated,
                 final_obs=final_obs, final_mask=final_mask)
             node_return[name], node_length[name] = ret, length
@@ -201,7 +232,7 @@ class TreeRollout:
             fresh, out.state)
         carry = RolloutCarry(
             obs, world, tree_state, pending, node_return, node_length,
-            jnp.where(mission_end, 0.0, m_return), jnp.where(mission_end, 0, m_length))
+            jnp.where(mission_end, 0.0, m_return), jnp.where(mission_end, 0, m_length), options)
         return carry, (emitted, stats)
 
     def _finish(self, learner: BoundLearner, p: Pending, lt: Any, ret: jax.Array,
@@ -232,6 +263,36 @@ class TreeRollout:
         steps = NodeSteps(transition, p.valid, p.extras, done, jnp.where(done, ret, 0.0),
                           jnp.where(done, length, 0))
         return steps, jnp.where(done, 0.0, ret), jnp.where(done, 0, length)
+
+    def _finish_option(self, learner: BoundLearner, p: Pending, lt: Any, steps: NodeSteps,
+                       option: Option) -> tuple[NodeSteps, Option]:
+        """Option credit: the previous tick either continues the running option (nothing
+        emitted) or ends it, emitting one transition from the option's first tick with the
+        discounted reward of its k ticks and discount gamma^k (the flags of `_finish`)."""
+        gamma = jnp.float32(learner.config.gamma)
+        mission_end = p.mission_terminated | p.mission_truncated
+        acting = lt.ticked & can_act(lt.mask, learner.nvec)
+        same = lt.action == p.action
+        if same.ndim > 1:
+            same = same.all(axis=-1)
+        cont = (p.valid & (p.status == RUNNING) & ~mission_end & ~p.terminal & acting & same)
+        ret = option.ret + option.discount * p.reward
+        discount = option.discount * gamma
+        tr = steps.transition
+        transition = tr.replace(obs=option.obs, action=option.action, mask=option.mask,
+                                reward=ret, discount=discount)
+        emit = p.valid & ~cont
+        steps = steps.replace(transition=transition, valid=emit, extras=option.extras,
+                              episode_done=steps.episode_done & emit)
+
+        def keep(new, old):
+            c = cont.reshape(cont.shape + (1,) * (jnp.ndim(new) - 1))
+            return jnp.where(c, old, new)
+
+        started = Option(lt.obs, lt.action, lt.mask, lt.extras, jnp.zeros_like(ret),
+                         jnp.ones_like(discount))
+        running = Option(option.obs, option.action, option.mask, option.extras, ret, discount)
+        return steps, jax.tree.map(keep, started, running)
 
 
 __all__ = ["NodeSteps", "Pending", "RolloutCarry", "RolloutStats", "TreeRollout", "can_act",

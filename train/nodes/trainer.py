@@ -157,7 +157,8 @@ class TreeTrainer:
                                      setup.blackboard, policies)
         self.config = cfg.replace(nodes=tuple(
             (name, b.learner.kind, b.learner.frozen, b.learner.not_ticked,
-             b.learner.time_limit_bootstraps, b.config) for name, b in self.learners.items()))
+             b.learner.time_limit_bootstraps, b.learner.credit, b.config)
+            for name, b in self.learners.items()))
         self.num_updates = cfg.num_updates
         self.rollout = TreeRollout(self.tree, setup.env, self.learners, cfg.num_worlds,
                                    cfg.rollout_steps, setup.mission_reward)

@@ -2,6 +2,7 @@
 
 - `FightReward`, `fight_reward`: Table 2 (Experiments 1-3), through the simulator env's own
   weights (`sims.env.FightRewardWeights`), so the node reward and `sims.env.fight_reward` agree.
+- `movement_reward`, `targeting_reward`: Table 7 (Experiment 4's *Movement and *Targeting).
 - `status_reward`: Table 9 (Appendix A), SUCCESS +100, RUNNING -0.5, FAILURE -10; pair it with
   `train.nodes.rewards.ends_on_success`.
 """
@@ -11,9 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import jax
+import jax.numpy as jnp
 
 from sims.env import FightRewardWeights
 from train.nodes.rewards import NodeTrace, Obs, StatusReward
+from train.thesis.house_leaves import (
+    TARGETING_RANGE,
+    goal_distance,
+    movement_goal,
+    placeable_aimed,
+)
 
 
 @dataclass(frozen=True)
@@ -33,4 +41,46 @@ status_reward = StatusReward(success=100.0, running=-0.5, failure=-10.0)
 """Table 9 with the thesis's numbers."""
 
 
-__all__ = ["FightReward", "fight_reward", "status_reward"]
+
+
+@dataclass(frozen=True)
+class MovementReward:
+    """Table 7, *Movement: `step` per tick plus `distance` x the decrease in distance to the
+    goal over the tick (the goal read from the observation: `house_leaves.movement_goal`)."""
+
+    step: float = -0.5
+    distance: float = 25.0
+
+    def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
+        del node
+        goal = movement_goal(obs)
+        closer = goal_distance(obs, goal) - goal_distance(next_obs, goal)
+        return jnp.float32(self.step) + self.distance * closer
+
+
+@dataclass(frozen=True)
+class TargetingReward:
+    """Table 7, *Targeting: `step` per tick, `target` when placing would now fill the target
+    cell, `strayed` when the face is beyond `TARGETING_RANGE` (Movement takes over)."""
+
+    step: float = -0.5
+    target: float = 1000.0
+    strayed: float = -3000.0
+
+    def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
+        del obs, node
+        on = placeable_aimed(next_obs)
+        far = next_obs["face_distance"] > TARGETING_RANGE
+        return (jnp.float32(self.step) + jnp.where(on, self.target, 0.0)
+                + jnp.where(far & ~on, self.strayed, 0.0))
+
+
+movement_reward = MovementReward()
+"""Table 7's *Movement row."""
+
+targeting_reward = TargetingReward()
+"""Table 7's *Targeting row."""
+
+
+__all__ = ["FightReward", "MovementReward", "TargetingReward", "fight_reward",
+           "movement_reward", "status_reward", "targeting_reward"]

@@ -12,7 +12,11 @@ from typing import Any
 import gymnasium.spaces as spaces
 import jax.numpy as jnp
 
-from jaxbt import Condition, Feature
+from jaxbt import RUNNING, Action, Condition, Feature, act
+from sims import commands
+from sims.constants import Block
+from sims.house import towards
+from train.thesis.house_leaves import GOAL, goal_distance
 from train.thesis.leaves import (
     ENEMY_TYPES,
     ThesisTreeError,
@@ -90,7 +94,76 @@ def actions(name: str) -> tuple[Any, ...]:
     raise ThesisTreeError(f"unknown action set {name!r}; known: {list(ACTION_SET_NAMES)}")
 
 
+# ---------------------------------------------------------------- Experiment 4 (house)
+
+MOVEMENT_RANGE = 50.0
+"""Movement's distance to its goal is clipped to [0, MOVEMENT_RANGE] (Section 7.2)."""
+
+TARGETING_DISTANCE = 5.0
+"""Targeting's distance to the face is clipped to [0, TARGETING_DISTANCE] (Section 7.2)."""
+
+MOVEMENT_TURN = 15.0
+"""Degrees Movement's turn left/right turns in one tick."""
+
+TARGETING_TURN = 5.0
+"""Degrees Targeting's turns and pitches change the view in one tick (finer than Movement's)."""
+
+
+def _box(name: str, fn, lo: float, hi: float) -> Feature:
+    return Feature(name, lambda obs, bb: jnp.clip(jnp.asarray(fn(obs, bb), jnp.float32), lo,
+                                                  hi).reshape((1,)),
+                   spaces.Box(lo, hi, shape=(1,)))
+
+
+def surroundings_feature() -> Feature:
+    """The 3x4x3 blocks around the agent (`obs["surroundings"]`) as 36 solid (1) / free (0)."""
+    def fn(obs, bb):
+        s = obs["surroundings"].reshape(-1)
+        return ((s != Block.AIR) & (s != Block.DOOR)).astype(jnp.float32)
+    return Feature("surroundings", fn, spaces.Box(0.0, 1.0, shape=(36,)))
+
+
+def movement_observation() -> tuple[Feature, ...]:
+    """*Movement: distance [0, 50] and yaw [-180, 180] to the `goal` entry, the surroundings."""
+    def towards_goal(obs, bb):
+        return towards(obs, bb[GOAL][:3])
+
+    return (_box("goal distance", lambda o, b: goal_distance(o, b[GOAL]), 0.0, MOVEMENT_RANGE),
+            _box("goal yaw", lambda o, b: towards_goal(o, b)[1], -180.0, 180.0),
+            surroundings_feature())
+
+
+def targeting_observation() -> tuple[Feature, ...]:
+    """*Targeting: distance [0, 5], yaw and pitch [-180, 180] to the face to place against,
+    the surroundings."""
+    return (_box("face distance", lambda o, b: o["face_distance"], 0.0, TARGETING_DISTANCE),
+            _box("face yaw", lambda o, b: o["face_yaw"], -180.0, 180.0),
+            _box("face pitch", lambda o, b: o["face_pitch"], -180.0, 180.0),
+            surroundings_feature())
+
+
+def _motion(name: str, slow: bool, **fields: Any) -> Action:
+    return Action(name, lambda obs, bb: act(RUNNING, slow=slow, **fields))
+
+
+def house_actions(targeting: bool) -> tuple[Action, ...]:
+    """Section 7.2's action space: 8 moves, turn left/right, pitch up/down (Targeting only),
+    jump, no-op; Targeting's moves are slow (`slow`) and its turns finer."""
+    turn = TARGETING_TURN if targeting else MOVEMENT_TURN
+    moves = [commands.move(d) for d in commands.COMPASS]
+    out = [_motion(f"move {d}", targeting, forward=int(m["forward"]), strafe=int(m["strafe"]),
+                   attack=0) for d, m in zip(commands.COMPASS, moves, strict=True)]
+    out += [_motion("turn left", targeting, turn=-turn),
+            _motion("turn right", targeting, turn=turn)]
+    if targeting:
+        out += [_motion("pitch up", True, pitch=-turn), _motion("pitch down", True, pitch=turn)]
+    out += [_motion("jump", targeting, jump=True), _motion("no-op", targeting)]
+    return tuple(out)
+
+
 __all__ = [
+    "MOVEMENT_RANGE", "MOVEMENT_TURN", "TARGETING_DISTANCE", "TARGETING_TURN",
+    "house_actions", "movement_observation", "surroundings_feature", "targeting_observation",
     "ACTION_SET_NAMES", "MAX_DISTANCE", "OBSERVATION_NAMES", "actions", "distance_feature",
     "enemy_type_feature", "observation",
 ]
