@@ -135,10 +135,13 @@ def test_cli_routes_exp2_and_exp3_to_their_runners(monkeypatch, tmp_path, capsys
 
     monkeypatch.setattr(exp2, "run_exp2", fake("exp2"))
     monkeypatch.setattr(exp3, "run_exp3", fake("exp3"))
+    from train.io.checkpoint import save_params
+
+    policy = save_params(tmp_path / "p.jbt", {"w": np.zeros(2, np.float32)}, {})
     assert cli.main(["experiment", "exp2", "--budget", "tiny", "--out", str(tmp_path),
-                     "--checkpoint", "p.jbt", "--only", "Manual"]) == 0
+                     "--checkpoint", str(policy), "--only", "Manual"]) == 0
     assert cli.main(["experiment", "exp3", "--steps", "8192", "--out", str(tmp_path)]) == 0
-    assert calls[0] == ("exp2", tmp_path, "p.jbt", 4096, ["Manual"])
+    assert calls[0] == ("exp2", tmp_path, policy, 4096, ["Manual"])
     assert calls[1][0] == "exp3" and calls[1][3] == 8192 and calls[1][4] is None
 
 

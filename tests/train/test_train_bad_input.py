@@ -17,7 +17,7 @@ from flax import serialization
 
 from train.algos.dqn import DQNConfig
 from train.io import checkpoint as ck
-from train.io.metrics import NonFiniteError, non_finite_leaves
+from train.io.metrics import NonFiniteError, state_non_finite
 from train.io.run import checkpoint_path
 from train.nodes import probes as tp
 from train.nodes.learners import NodeLearner
@@ -208,7 +208,7 @@ def test_a_nan_reward_in_the_replay_buffer_keeps_the_last_checkpoint_clean(tmp_p
     assert info["step"] == 1
     trainer_state = train_tree(setup_with(tp.hit_reward), key, checkpoint_dir=tmp_path,
                                progress=False, resume=True).state
-    assert not non_finite_leaves(trainer_state)
+    assert not state_non_finite(trainer_state)
     assert int(trainer_state.update_step) == CONFIG.num_updates
     assert int(trainer_state.nodes["Side"].buffer.size) > 0
 

@@ -8,6 +8,8 @@ written to a CSV file, TensorBoard event files (tensorboardX) and a tqdm progres
 from __future__ import annotations
 
 import csv
+import dataclasses
+import functools
 import io
 import math
 import os
@@ -107,16 +109,20 @@ def describe_value(value: float) -> str:
     return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
 
 
-@jax.jit
-def _leaf_finite(tree: Any) -> Any:
-    return jax.tree.map(
-        lambda x: jnp.all(jnp.isfinite(x)) if jnp.issubdtype(x.dtype, jnp.inexact) else True, tree
-    )
+@functools.partial(jax.jit, static_argnums=1)
+def _leaf_finite(tree: Any, inf_ok: bool = False) -> Any:
+    def ok(x):
+        if not jnp.issubdtype(x.dtype, jnp.inexact):
+            return True
+        return ~jnp.any(jnp.isnan(x)) if inf_ok else jnp.all(jnp.isfinite(x))
+
+    return jax.tree.map(ok, tree)
 
 
-def non_finite_leaves(tree: Any) -> list[str]:
-    """Paths ("params/Dense_0/kernel") of the floating leaves of `tree` holding a NaN or inf."""
-    flags = jax.device_get(_leaf_finite(tree))
+def non_finite_leaves(tree: Any, inf_ok: bool = False) -> list[str]:
+    """Paths ("params/Dense_0/kernel") of the floating leaves of `tree` holding a NaN or inf
+    (only a NaN with `inf_ok`: worlds use inf as a sentinel, e.g. a ray that hit nothing)."""
+    flags = jax.device_get(_leaf_finite(tree, inf_ok))
     bad = []
     for path, ok in jax.tree_util.tree_flatten_with_path(flags)[0]:
         if not bool(ok):
@@ -126,6 +132,18 @@ def non_finite_leaves(tree: Any) -> list[str]:
                 )
             )
     return bad
+
+
+def state_non_finite(state: Any) -> list[str]:
+    """Non-finite leaves of a training state: the learners' parts (`nodes` of a tree run,
+    `learner` of a flat one) must be finite; the rest (worlds, environments, pools) NaN-free."""
+    for part in ("nodes", "learner"):
+        if hasattr(state, part):
+            strict = non_finite_leaves({part: getattr(state, part)})
+            rest = {f.name: getattr(state, f.name) for f in dataclasses.fields(state)
+                    if f.name != part}
+            return strict + non_finite_leaves(rest, inf_ok=True)
+    return non_finite_leaves(state)
 
 
 # ---------------------------------------------------------------- sinks

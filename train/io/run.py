@@ -26,8 +26,8 @@ from train.io.metrics import (
     describe_value,
     find_non_finite,
     metric_prefix,
-    non_finite_leaves,
     rows_of,
+    state_non_finite,
 )
 
 __all__ = ["CHECKPOINT_NAME", "NonFiniteError", "checkpoint_path", "run_training"]
@@ -129,7 +129,7 @@ def run_training(
             if bad is None:
                 # the whole state (parameters, optimiser, replay buffers, worlds), so that a
                 # checkpoint written from it is a good one
-                leaves = non_finite_leaves(new_state)
+                leaves = state_non_finite(new_state)
                 if leaves:
                     _raise_non_finite(f"{prefix}/{leaves[0]}", "nan/inf", done + chunk,
                                       columns, chunk - 1, ckpt, last_saved, sinks, done)

@@ -1,9 +1,10 @@
 """Which part of a tree run became non-finite first, computed inside the jitted update.
 
-Each update reports one int, `guard`: -1 while everything checked is finite, else the index of
-the first bad item in `guard_names(...)`'s order: world fields (at the chunk's end), then
-observation keys (at every tick, before finished worlds are reset), then each learning node's
-rewards and observations (named by the node; only where it was ticked). The host loop
+Each update reports one int, `guard`: -1 while everything checked is sound, else the index of
+the first bad item in `guard_names(...)`'s order: world fields (at the chunk's end; NaN only,
+since a world uses inf as a sentinel, e.g. a ray that hit nothing), then observation keys (NaN,
+at every tick, before finished worlds are reset), then each learning node's rewards and
+observations (NaN or inf; named by the node; only where it was ticked). The host loop
 (`train.io.run`) turns it into an error that names the item and the update.
 """
 
@@ -25,8 +26,8 @@ def _checks(world: Any, obs_finite: Mapping[str, Any], emitted: Mapping[str, Any
             ) -> list[tuple[str, jax.Array]]:
     out = []
     for path, leaf in jax.tree_util.tree_flatten_with_path(world)[0]:
-        if jnp.issubdtype(leaf.dtype, jnp.inexact):
-            out.append((f"world/{_path(path)}", jnp.isfinite(leaf).all()))
+        if jnp.issubdtype(leaf.dtype, jnp.inexact):  # inf is a world's sentinel (nothing hit)
+            out.append((f"world/{_path(path)}", ~jnp.isnan(leaf).any()))
     for name in sorted(obs_finite):
         out.append((f"observation/{name}", jnp.asarray(obs_finite[name]).all()))
     for node, steps in emitted.items():

@@ -109,7 +109,7 @@ class RolloutStats:
     mission_done: jax.Array
     mission_return: jax.Array
     mission_length: jax.Array
-    obs_finite: dict[str, jax.Array]  # per floating observation key (T,): finite in every world
+    obs_finite: dict[str, jax.Array]  # per floating observation key (T,): NaN-free in every world
 
 
 def node_view(node: LearningNode, path: str, obs: Mapping[str, Any], state: TreeState
@@ -220,7 +220,7 @@ class TreeRollout:
             m_reward = jax.vmap(self.mission_reward)(carry.obs, next_obs, root)
         m_return = carry.mission_return + m_reward
         m_length = carry.mission_length + 1
-        obs_finite = {k: jnp.isfinite(v).all() for k, v in next_obs.items()
+        obs_finite = {k: ~jnp.isnan(v).any() for k, v in next_obs.items()
                       if jnp.issubdtype(v.dtype, jnp.inexact)}
         stats = RolloutStats(mission_end, jnp.where(mission_end, m_return, 0.0),
                              jnp.where(mission_end, m_length, 0), obs_finite)
