@@ -29,7 +29,6 @@ import numpy as np
 
 from jaxbt import CompiledTree, Fallback, LearningAction, Node, Parallel, Sequence, compile
 from sims import commands
-from sims.constants import NO_DISTANCE
 from sims.house import observe as house_observe
 from train.algos.dqn import DQNConfig
 from train.envs.worlds import SimWorlds
@@ -129,38 +128,12 @@ def learned_tree() -> Node:
                     name="Learned house")
 
 
-def _finite_aim(world: Any) -> Any:
-    """The world with `aim.block_distance` and `enemy_distance` (inf when the ray hits nothing:
-    the sky, no enemy) capped at `NO_DISTANCE`, so the trainer's non-finite guard passes; the
-    simulator only writes those fields."""
-    aim = world.aim.replace(block_distance=jnp.minimum(world.aim.block_distance, NO_DISTANCE),
-                            enemy_distance=jnp.minimum(world.aim.enemy_distance, NO_DISTANCE))
-    return world.replace(aim=aim)
-
-
-@dataclass(frozen=True, eq=False)
-class HouseWorlds(SimWorlds):
-    """`SimWorlds` over house_building whose worlds carry a finite `aim.block_distance`."""
-
-    def reset(self, key: jax.Array, params: Any = None):
-        obs, world = super().reset(key, params)
-        return obs, _finite_aim(world)
-
-    def step(self, key, state, command, params=None):
-        obs, world, *rest = super().step(key, state, command, params)
-        return (obs, _finite_aim(world), *rest)
-
-    def make_pool(self, key: jax.Array, size: int, chunk: int = 64):
-        pool = super().make_pool(key, size, chunk)
-        return pool._replace(state=jax.vmap(_finite_aim)(pool.state))
-
-
 def worlds(house: str = "roof", **overrides: Any) -> SimWorlds:
     """The house_building scenario (random layouts) with the house's observation."""
     if house not in HOUSES:
         raise ExperimentError(f"house must be one of {HOUSES}, got {house!r}")
-    return HouseWorlds("house_building", {"roof": house == "roof", **overrides},
-                       observe=house_observe)
+    return SimWorlds("house_building", {"roof": house == "roof", **overrides},
+                     observe=house_observe)
 
 
 def compile_house(tree: Node, env: SimWorlds, policies: Mapping[str, Any] | None = None
