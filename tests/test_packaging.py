@@ -62,6 +62,7 @@ def test_wheel_and_sdist_build_install_and_run(tmp_path: Path) -> None:
     assert wheels[0].name.startswith(f"jaxbt-{jaxbt.__version__}-")
     listing = run(sys.executable, "-m", "zipfile", "-l", wheels[0], cwd=tmp_path)
     assert "jaxbt/py.typed" in listing and "jaxbt/xml.py" in listing
+    assert "sims/py.typed" in listing and "train/py.typed" in listing
     assert "tests/" not in listing
     for artifact in (wheels[0], sdists[0]):
         venv = tmp_path / f"venv_{artifact.suffix.strip('.')}"

@@ -232,11 +232,7 @@ def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> in
         rows = exp2.run_exp2(out, checkpoint=checkpoint, resume=args.resume, **common)
         claims = exp2.claims_markdown(rows)
     else:
-        if args.resume:
-            raise CommandError("exp3 cannot --resume yet (its Combined row needs the earlier "
-                               "rows' policies in memory); its table is still written after "
-                               "every row")
-        rows = exp3.run_exp3(out, **common)
+        rows = exp3.run_exp3(out, resume=args.resume, **common)
         claims = exp3.claims_markdown(rows)
     print()
     _print_table(rows)

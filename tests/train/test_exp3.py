@@ -229,3 +229,17 @@ def test_run_exp3_tiny_writes_valid_tables(tmp_path):
     assert "newly trained alone" in note or "over the newly trained creeper policy" in note
     for f in ("per_type.md", "per_type.json", "box_by_type_health.png", "table.md"):
         assert (tmp_path / f).exists()
+
+    # cut before Combined: drop its row; --resume restores the four trained rows' policies from
+    # the checkpoints and assembles the same Combined row
+    for name in ("table.json", "episodes.json", "curves.json"):
+        data = json.loads((tmp_path / name).read_text())
+        if name == "table.json":
+            data["rows"] = data["rows"][:-1]
+        else:
+            data.pop("Combined")
+        (tmp_path / name).write_text(json.dumps(data))
+    again = exp3.run_exp3(tmp_path, "tiny", progress=False, steps_factor=1, resume=True)
+    for key in ("configuration", "reward", "health", "steps", "per_type", "note"):
+        assert again[-1][key] == rows[-1][key]
+    assert [r["configuration"] for r in again] == [c.name for c in exp3.EXP3]

@@ -40,7 +40,7 @@ import numpy as np
 from jaxbt import Fallback, Node
 from jaxbt import Sequence as SequenceNode
 from train.envs.typed import inverse_length_weights
-from train.nodes.policies import copy_subtree, retrain_node
+from train.nodes.policies import copy_subtree, import_policy, retrain_node
 from train.nodes.trainer import make_tree_trainer
 from train.thesis import report, rows
 from train.thesis.arenas import EXP1_OVERRIDES, exp3_worlds
@@ -265,8 +265,8 @@ def combined_row(config: rows.TreeConfiguration, done: Sequence[rows.TreeResult]
 def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
              command: str | None = None, steps_factor: int = 3,
-             sampling: str = "inverse length", training: rows.NodeTraining = rows.NodeTraining()
-             ) -> list[dict[str, Any]]:
+             sampling: str = "inverse length", training: rows.NodeTraining = rows.NodeTraining(),
+             resume: bool = False) -> list[dict[str, Any]]:
     """Run Experiment 3 and write its results folder; returns the table rows. Each trained
     configuration gets `steps_factor` x the budget's ticks (the thesis: 75 000 = 3 x 25 000);
     `sampling` is "inverse length" (see the module docstring) or "rotation" (uniform types)."""
@@ -284,8 +284,15 @@ def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
                               f"{sampling!r}")
     worlds = exp3_worlds(weights)
     long_budget = replace(budget, total_steps=budget.total_steps * steps_factor)
-    log, results = rows.printer(progress), []
-    for config, k in zip(chosen, jax.random.split(k_rows, len(chosen)), strict=True):
+    meta = exp3_meta(budget, seed, command, steps_factor, sampling, weights, lengths, training)
+    finished = report.resumed(out, meta, [c.name for c in chosen], resume)
+    log = rows.printer(progress)
+    results = [_restored(r, c, out, worlds, long_budget, training)
+               for r, c in zip(finished, chosen, strict=False)]
+    for i, (config, k) in enumerate(zip(chosen, jax.random.split(k_rows, len(chosen)),
+                                        strict=True)):
+        if i < len(finished):
+            continue
         if config.kind == "combined":
             r = combined_row(config, results, budget, k, out, progress, training)
         else:
@@ -294,10 +301,25 @@ def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
         log(r)
         results.append(r)
         # after every row, so that a cut run keeps what it finished
-        report.write_results(out, results, exp3_meta(budget, seed, command, steps_factor,
-                                                     sampling, weights, lengths, training))
+        report.write_results(out, results, meta)
         write_per_type(out, results)
     return [r.row() for r in results]
+
+
+def _restored(stored: report.StoredResult, config: rows.TreeConfiguration, out: Path, worlds,
+              budget: Budget, training: rows.NodeTraining) -> rows.TreeResult:
+    """A row a cut run finished, as a `TreeResult` again: its missions from the results folder
+    and, for a trained row, its policies from `out/checkpoints` (what Combined picks from)."""
+    row = stored.row()
+    params = None
+    if config.kind == "dqn":
+        trainer = make_tree_trainer(rows.setup(config.build(), worlds, config.nodes, budget,
+                                               training))
+        params = {node: import_policy(rows.policy_path(out, config, node), trainer, node)
+                  for node in config.nodes}
+    return rows.TreeResult(config, stored.evaluation, row.get("training_steps", 0),
+                           row.get("train_seconds", 0.0), stored.curve, params, stored.types,
+                           row.get("note", ""))
 
 
 def exp3_meta(budget: Budget, seed: int, command: str | None, steps_factor: int,

@@ -187,12 +187,16 @@ def save_policies(out: Path | None, config: TreeConfiguration, trainer,
     """Each learning node's policy into `out/checkpoints/<configuration>__<node>.jbt`."""
     if out is None:
         return
-    ckpt = out / "checkpoints"
-    ckpt.mkdir(parents=True, exist_ok=True)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     for name in params:
-        slug = re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
-        export_policy(ckpt / f"{config.slug}__{slug}.jbt", trainer, name, params[name],
+        export_policy(policy_path(out, config, name), trainer, name, params[name],
                       configuration=config.name)
+
+
+def policy_path(out: Path, config: TreeConfiguration, node: str) -> Path:
+    """Where `save_policies` puts a configuration's node policy."""
+    slug = re.sub(r"[^a-z0-9]+", "_", node.lower()).strip("_")
+    return out / "checkpoints" / f"{config.slug}__{slug}.jbt"
 
 
 def train_row(config: TreeConfiguration, worlds, budget: Budget, key, out: Path | None,
@@ -233,5 +237,5 @@ def printer(progress: bool) -> Callable[[TreeResult], None]:
 
 __all__ = [
     "EXPERIMENT1_DQN", "NodeTraining", "TreeConfiguration", "TreeResult", "evaluate",
-    "fixed_row", "printer", "save_policies", "select", "setup", "train_row",
+    "fixed_row", "policy_path", "printer", "save_policies", "select", "setup", "train_row",
 ]
