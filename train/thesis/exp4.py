@@ -11,7 +11,7 @@ once, inside one tree.
 - `evaluate(tree, params, worlds, n, key)`: missions finished, steps, blocks placed, deaths;
 - `run_experiment(out)`: trains the learned tree once (on walls and roof), evaluates Manual and
   Learned on the walls-only and the full house, and writes `table.md`, `table.json`,
-  `curves.json` and `learning_curves.png` (Figure 43) under `out`.
+  `curves.json`, `learning_curves.png` (Figure 43) and `steps.png` (Figure 44) under `out`.
 """
 
 from __future__ import annotations
@@ -186,6 +186,7 @@ class HouseEval(NamedTuple):
             return {"max": float(np.max(v)), "min": float(np.min(v)), "mean": float(np.mean(v))}
         return {"missions": len(self.finished), "finished": float(np.mean(self.finished)),
                 "steps": stats(self.steps[self.finished]),
+                "mission_steps": self.steps.tolist(),
                 "blocks_placed": stats(self.blocks_placed), "deaths": int(np.sum(self.died))}
 
 
@@ -305,6 +306,21 @@ def write_results(out: Path, rows: list[dict[str, Any]], meta: Mapping[str, Any]
     if curves:
         (out / "curves.json").write_text(json.dumps(curves))
         plot_curves(curves, out / "learning_curves.png")
+    if rows:
+        plot_steps(rows, out / "steps.png")
+
+
+def plot_steps(rows: list[dict[str, Any]], path: Path) -> Path:
+    """Figure 44: the evaluation missions' steps (finished or not) per configuration and
+    house."""
+    from train.io.plots import new_figure, save_figure
+
+    fig, ax = new_figure(max(4.0, 1.2 * len(rows)), 4.0)
+    ax.boxplot([r.get("mission_steps") or [0] for r in rows], showmeans=True)
+    ax.set_xticks(range(1, len(rows) + 1), [f"{r['configuration']}\n{r['house']}" for r in rows])
+    ax.set_ylabel("steps per mission")
+    ax.grid(axis="y", alpha=0.3)
+    return save_figure(fig, path)
 
 
 def plot_curves(curves: Mapping[str, Any], path: Path) -> Path:
@@ -355,6 +371,6 @@ __all__ = [
     "CONFIGURATIONS", "EVAL_STEPS", "HOUSES", "MISSIONS", "MOVEMENT", "TARGETING", "HouseEval",
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
     "learning_setup", "make_house_evaluator", "manual_tree", "movement_node", "place", "plan",
-    "run_experiment", "table_markdown", "targeting_node", "train", "tree_for", "worlds",
-    "write_results",
+    "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train", "tree_for",
+    "worlds", "write_results",
 ]
