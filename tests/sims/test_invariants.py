@@ -150,7 +150,13 @@ def assert_invariants(name: str, batch: int, steps: int, seed: int, wild: bool =
     )
 
 
-@pytest.mark.parametrize("name", sorted(sims.SCENARIOS))
+IN_SUITE = ("house_building", "skeleton_arena")
+"""Scenarios whose short fuzz runs in the default suite (mining, placing and a mob between
+them; each costs a step compile); the arenas with obstacles run under --slow."""
+
+
+@pytest.mark.parametrize("name", [n if n in IN_SUITE else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in sorted(sims.SCENARIOS)])
 def test_invariants_hold_under_random_commands(name: str) -> None:
     assert_invariants(name, batch=32, steps=150, seed=0)
 
