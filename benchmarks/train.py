@@ -301,10 +301,8 @@ def profile_ours(quick: bool) -> dict[str, Any]:
     import jax
     import jax.numpy as jnp
 
-    from train.algos import dqn
-    from train.algos import ppo
-    from train.core import ActionSpec
-    from train.core import Transition
+    from train.algos import dqn, ppo
+    from train.core import ActionSpec, Transition
 
     env, params = cartpole()
     spec = ActionSpec.from_space(env.action_space(params))
@@ -857,8 +855,7 @@ def main() -> None:
     except ImportError:
         pass
 
-    from train.algos import dqn
-    from train.algos import ppo
+    from train.algos import dqn, ppo
 
     notes: list[str] = []
     libs = []

@@ -144,7 +144,7 @@ def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
 
     `flat_optimizer` runs both on the parameters raveled into one vector: the same arithmetic
     (up to the global norm's summation order) in a handful of ops instead of a few per leaf,
-    which is what a small MLP's update costs on a CPU (`benchmarks/train.py` profiles both)."""
+    which is what a small MLP's update costs on a CPU (the train benchmark profiles both)."""
     if config.anneal_lr:
         steps = config.num_updates * config.update_epochs * config.num_minibatches
         lr = optax.linear_schedule(config.learning_rate, 0.0, steps)

@@ -216,7 +216,7 @@ DQN_REPLAY_RATIO = 16
 DQN, the thesis's, samples a batch every tick). Many worlds collect a chunk far faster than one
 world did, so fewer samples per transition leave too few gradient steps in a run: at a low ratio
 the DQN 5 obs and DQN continuous rows lost every mission on some seeds that this ratio wins
-(the runs are in BENCHMARKS.md)."""
+(the runs are in the benchmark report)."""
 
 
 def replay_gradient_steps(replay_ratio: float, chunk: int, batch_size: int) -> int:
@@ -247,14 +247,14 @@ FAST_DQN_REWARD_SCALE = 1.0
 
 
 def dqn_fast_algorithm(budget: Budget) -> DQNConfig:
-    """`dqn_algorithm` tuned to beat Manual soonest in wall time (`benchmarks/train_tree.py`),
+    """`dqn_algorithm` tuned to beat Manual soonest in wall time (the train_tree benchmark),
     after SB3's recipe: a plain DQN (no dueling, no double Q) on the unscaled reward
     (`FAST_DQN_REWARD_SCALE`), where the Huber loss counts the +-1000 events' TD errors by their
     sign, so they do not swamp the damage terms; a constant learning rate of 1e-3, batches of
     512 at replay ratio 2, learning from the first chunk, the target copied every chunk,
     exploration over the run's first 5%. It beat Manual within a few chunks and stayed above
     it, where Experiment 1's settings (scaled reward, dueling double DQN) swung between winning
-    and losing every mission from one chunk to the next (BENCHMARKS.md, `train_tree`)."""
+    and losing every mission from one chunk to the next (the benchmark report, `train_tree`)."""
     chunk = budget.num_worlds * budget.dqn_rollout_steps
     batch = 512
     return dqn_algorithm(budget).replace(
@@ -276,7 +276,7 @@ def ppo_algorithm(budget: Budget) -> PPOConfig:
 
 DQN_SETTINGS = ("exp1", "fast")
 """`learning_setup`'s DQN settings: Experiment 1's (`dqn_algorithm`) or the wall-time-fast
-ones of `benchmarks/train_tree.py` (`dqn_fast_algorithm`)."""
+ones of the train_tree benchmark (`dqn_fast_algorithm`)."""
 
 
 def learning_setup(config: Configuration, budget: str | Budget,

@@ -147,7 +147,7 @@ class NodeTraining:
 
 
 EXPERIMENT1_DQN = NodeTraining(reward_scale=1.0, gradient_steps=4, exploration_fraction=0.2)
-"""The settings of the earlier Experiment 2 and 3 runs (BENCHMARKS.md): Table 2's reward
+"""The settings of the earlier Experiment 2 and 3 runs (the benchmark report): Table 2's reward
 unscaled, 4 gradient steps per chunk, exploration over the first 20%."""
 
 
