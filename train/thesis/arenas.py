@@ -21,7 +21,7 @@ EXP1_OVERRIDES: dict[str, Any] = {
 }
 """`skeleton_arena` parameters changed for Experiment 1, so that Figure 13 wins as it did in the
 thesis (Table 3: Manual kills the skeleton in every mission). With the simulator's defaults no
-tree we tried can (the benchmark report): the skeleton backs off nearer than a hit reaches from the eye
+tree we tried can (benchmark report): the skeleton backs off nearer than a hit reaches from the eye
 (so `enemy in range?` rarely means a hit can land), each hit knocks it out of reach, a held
 attack deals a fraction of a full hit, and its arrows keep landing on the strafing agent, so
 Figure 13 dies long before the skeleton does. Here a hit reaches the thesis's range (3.5), the

@@ -28,7 +28,7 @@ class Budget:
     `EXP1_TEMPERATURE` in Experiment 1 and `PREDICT_TEMPERATURE` elsewhere, PPO samples its
     policy; SB2's own default for DQN is argmax, its early releases acted epsilon-greedily, and
     the thesis does not say which it used: we sample because the 5 obs and continuous
-    observations hide whether attack is held, measured in the project's benchmark report), "as_trained" (DQN
+    observations hide whether attack is held, see the benchmark report), "as_trained" (DQN
     epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a deterministic
     policy can lock into a state it never leaves, and a 5 obs DQN policy does here: see README).
     """
@@ -71,7 +71,7 @@ BUDGETS: dict[str, Budget] = {
 }
 """'full': 80x the thesis's 25 000 ticks per configuration; 'quick': 10x the thesis, over 128
 worlds, for a row in minutes; 'demo' (`jaxbt demo`, one DQN row): twice 'quick', enough for the
-DQN 5 obs row to beat Manual (its time and scores are in the benchmark report); 'tiny': for tests."""
+DQN 5 obs row to beat Manual (time and scores: the benchmark report); 'tiny': for tests."""
 
 
 def budget_of(budget: str | Budget) -> Budget:
