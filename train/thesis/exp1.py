@@ -319,12 +319,8 @@ class ConfigurationResult:
 
     def row(self) -> dict[str, Any]:
         """The table.json row."""
-        return {"configuration": self.config.name, "kind": self.config.kind,
-                "observation": None if self.config.kind == "manual" else self.config.observation,
-                "actions": None if self.config.kind == "manual" else self.config.actions,
-                **self.evaluation.summary(), "training_steps": int(self.training_steps),
-                "train_seconds": round(float(self.train_seconds), 1),
-                "kills": int(np.sum(self.evaluation.terminated & (self.evaluation.health > 0)))}
+        return report.fight_row(self.config, self.evaluation, self.training_steps,
+                                self.train_seconds)
 
 
 def evaluate_fixed(config: Configuration, worlds: SimWorlds, n_episodes: int, key: jax.Array

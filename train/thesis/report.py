@@ -133,6 +133,19 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
     return paths
 
 
+def fight_row(config: Any, evaluation: EvalResult, training_steps: int = 0,
+              train_seconds: float = 0.0) -> dict[str, Any]:
+    """table.json's row of a fighting configuration (Experiments 1-3): its settings, the
+    evaluation's summary, training ticks and time, and missions won."""
+    manual = config.kind == "manual"
+    return {"configuration": config.name, "kind": config.kind,
+            "observation": None if manual else config.observation,
+            "actions": None if manual else config.actions,
+            **evaluation.summary(), "training_steps": int(training_steps),
+            "train_seconds": round(float(train_seconds), 1),
+            "kills": int(np.sum(evaluation.terminated & (evaluation.health > 0)))}
+
+
 RESUME_IGNORES = ("command",)
 """table.json header fields that may differ between a cut run and the run resuming it."""
 
@@ -203,5 +216,6 @@ def resumed(out: Path, meta: Mapping[str, Any], names: Sequence[str], resume: bo
     return done
 
 
-__all__ = ["METRICS", "RESUME_IGNORES", "StoredResult", "finished_rows", "ordering_markdown",
+__all__ = ["METRICS", "RESUME_IGNORES", "StoredResult", "fight_row", "finished_rows",
+           "ordering_markdown",
            "plot_boxes", "plot_curves", "resumed", "table_markdown", "write_results"]

@@ -20,6 +20,7 @@ from train.nodes.evaluate import EvalResult, evaluate_tree
 from train.nodes.learners import NodeLearner
 from train.nodes.policies import export_policy
 from train.nodes.trainer import TreeLearningSetup, train_tree
+from train.thesis import report
 from train.thesis.budgets import Budget, ExperimentError
 from train.thesis.exp1 import dqn_algorithm, evaluation_params, mission_curve
 from train.thesis.leaves import ENEMY_TYPES, compile_fight_tree
@@ -98,12 +99,8 @@ class TreeResult:
         return out
 
     def row(self) -> dict[str, Any]:
-        row = {"configuration": self.config.name, "kind": self.config.kind,
-               "observation": None if self.config.kind == "manual" else self.config.observation,
-               "actions": None if self.config.kind == "manual" else self.config.actions,
-               **self.evaluation.summary(), "training_steps": int(self.training_steps),
-               "train_seconds": round(float(self.train_seconds), 1),
-               "kills": int(np.sum(self.evaluation.terminated & (self.evaluation.health > 0)))}
+        row = report.fight_row(self.config, self.evaluation, self.training_steps,
+                               self.train_seconds)
         if self.types is not None:
             row["per_type"] = self.per_type()
         if self.note:
