@@ -9,8 +9,10 @@ code). `jaxbt_full_trace` also folds every node's ticked flag and status into it
 `jaxbt_trace_stored` returns the whole per-tick trace (T, B, n) instead. Host variants (numpy,
 plain Python, py_trees) tick the same kind of observations. All variants are checked to agree
 with plain Python on a shared sample before timing; variants are timed in interleaved rounds
-(medians) so a busy machine slows them alike. Generated trees of 10..1000 nodes are compiled
-and ticked in child processes with a time limit.
+(medians) so a busy machine slows them alike, in a new random order each round, each sample
+preceded by one untimed call and repeated to last at least 30 ms (quick) or 100 ms; ratios
+against the fused version are taken round by round (median and range). Generated trees of
+10..1000 nodes are compiled and ticked in child processes with a time limit.
 
     python benchmarks/tick.py [--quick]
 """
@@ -18,6 +20,7 @@ and ticked in child processes with a time limit.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -408,23 +411,53 @@ def jax_ticks_for(batch: int, quick: bool) -> int:
     return int(min(max(budget // batch, 64), 2000 if quick else 4000))
 
 
-def interleaved_rates(thunks: dict, work: dict, rounds: int) -> dict[str, float]:
-    """Time every variant once per round, round after round, and take each one's median, so
-    that a busy machine slows all variants alike instead of whichever ran at the wrong time."""
-    times: dict[str, list[float]] = {k: [] for k in thunks}
-    for _ in range(rounds):
-        for name, thunk in thunks.items():
-            start = time.perf_counter()
+def calibrated(thunk, min_s: float):
+    """`thunk` repeated enough times that one call lasts at least min_s, and the repeat count.
+
+    A sample of a millisecond or two is at the mercy of the scheduler on a shared machine (and
+    of XLA's thread pool waking up after host work): samples this long average that out."""
+    start = time.perf_counter()
+    thunk()
+    reps = max(1, int(np.ceil(min_s / max(time.perf_counter() - start, 1e-6))))
+
+    def run():
+        for _ in range(reps):
             thunk()
-            times[name].append(time.perf_counter() - start)
-    return {k: work[k] / float(np.median(v)) for k, v in times.items()}
+
+    return run, reps
 
 
-def bench_figure13(batches, quick: bool) -> dict[int, dict[str, float]]:
+def interleaved_times(thunks: dict, rounds: int, min_s: float) -> dict[str, np.ndarray]:
+    """Seconds per call of every variant, once per round, round after round, so that a busy
+    machine slows all variants alike instead of whichever ran at the wrong time."""
+    runs = {k: calibrated(t, min_s) for k, t in thunks.items()}
+    times: dict[str, list[float]] = {k: [] for k in thunks}
+    order = np.random.default_rng(0)
+    for _ in range(rounds):
+        # A new order each round, and one untimed call before each sample: in a fixed order the
+        # variant right after the host ones (py_trees, plain Python) ran slower from about 4096
+        # worlds on, where XLA splits each tick's kernel over its threads (the old "cliff").
+        for name in order.permutation(list(runs)):
+            run, reps = runs[name]
+            thunks[name]()
+            start = time.perf_counter()
+            run()
+            times[name].append((time.perf_counter() - start) / reps)
+    return {k: np.asarray(v) for k, v in times.items()}
+
+
+def paired_ratio(times: dict[str, np.ndarray], work: dict, a: str, b: str) -> tuple:
+    """Rate of a over rate of b per round: (median, lowest, highest)."""
+    r = (work[a] / times[a]) / (work[b] / times[b])
+    return float(np.median(r)), float(r.min()), float(r.max())
+
+
+def bench_figure13(batches, quick: bool) -> tuple[dict, dict]:
     bt = compile_figure13()
     check_agreement(bt)
-    rounds = 3 if quick else 9
+    rounds, min_s = (5, 0.03) if quick else (9, 0.1)
     table: dict[int, dict[str, float]] = {}
+    spread: dict[int, dict[str, tuple]] = {}
     for B in batches:
         T = jax_ticks_for(B, quick)
         jax_variants = {
@@ -448,10 +481,16 @@ def bench_figure13(batches, quick: bool) -> dict[int, dict[str, float]]:
             obs = random_obs_numpy(np.random.default_rng(2), (t, b))
             thunks[name] = lambda run=run, obs=obs: run(obs)
             work[name] = t * b
-        row = interleaved_rates(thunks, work, rounds)
+        times = interleaved_times(thunks, rounds, min_s)
+        row = {k: work[k] / float(np.median(v)) for k, v in times.items()}
         table[B] = row
-        print(f"B={B:6d} " + "  ".join(f"{k}={v:.3g}" for k, v in row.items()), flush=True)
-    return table
+        spread[B] = {name: paired_ratio(times, work, name, "fused_jax")
+                     for name in ("jaxbt", "jaxbt_full_trace", "jaxbt_trace_stored")}
+        ratios = "  ".join(f"{k}/fused={m:.2f} [{lo:.2f}, {hi:.2f}]"
+                           for k, (m, lo, hi) in spread[B].items())
+        print(f"B={B:6d} " + "  ".join(f"{k}={v:.3g}" for k, v in row.items()) + "\n         "
+              + ratios, flush=True)
+    return table, spread
 
 
 def measure_generated(n: int, batch: int, ticks: int) -> dict[str, float]:
@@ -499,7 +538,7 @@ def bench_generated(sizes, quick: bool, batch: int, limit_s: float) -> dict[int,
 
 
 # ----------------------------------------------------------------------------- report
-def markdown(table, generated, batch: int, gen_batch: int) -> str:
+def markdown(table, spread, generated, batch: int, gen_batch: int) -> str:
     cols = ["jaxbt", "jaxbt_full_trace", "jaxbt_trace_stored", "fused_jax", "numpy",
             "plain_python", "py_trees"]
     lines = ["## Tick throughput: the Figure 13 tree", "",
@@ -516,6 +555,18 @@ def markdown(table, generated, batch: int, gen_batch: int) -> str:
               f"(target >= 5000x), jaxbt / numpy = {r['jaxbt'] / r['numpy']:.2f}x (target >= 3x), "
               f"jaxbt / fused jax = {r['jaxbt'] / r['fused_jax']:.2f}x (target >= 0.7x); "
               f"with the whole trace: {r['jaxbt_full_trace'] / r['fused_jax']:.2f}x fused.", "",
+              "Against the hand-fused version, per round (each round times every variant "
+              "once, in a new random order; median [lowest, highest] over the rounds):", "",
+              "| worlds | jaxbt / fused | full trace / fused | trace stored / fused |",
+              "|---|---|---|---|"]
+    for B, row in spread.items():
+        lines.append(f"| {B} | " + " | ".join(
+            "{:.2f} [{:.2f}, {:.2f}]".format(*row[k])
+            for k in ("jaxbt", "jaxbt_full_trace", "jaxbt_trace_stored")) + " |")
+    if hasattr(os, "getloadavg"):
+        lines += ["", f"Load average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} "
+                  "cores (the rounds' spread is the machine's)."]
+    lines += ["",
               "Generated trees (random composites, decorators and leaves over the same "
               "observation):", "",
               f"| nodes | jaxbt.compile s | + XLA compile s | tick us ({gen_batch} worlds) "
@@ -543,8 +594,8 @@ def main(argv=None) -> None:
         print(json.dumps(measure_generated(args.generated, args.batch, args.ticks)))
         return
     batch = 4096
-    batches = (1, 256, 4096) if args.quick else (1, 256, 4096, 16384)
-    table = bench_figure13(batches, args.quick)
+    batches = (1, 256, 4096, 16384)
+    table, spread = bench_figure13(batches, args.quick)
     gen_batch = 256 if args.quick else 1024
     generated = bench_generated((10, 100, 1000) if args.quick else (10, 30, 100, 300, 1000),
                                 args.quick, gen_batch, 180.0 if args.quick else 600.0)
@@ -553,7 +604,7 @@ def main(argv=None) -> None:
               "vs_fused_jax": r["jaxbt"] / r["fused_jax"],
               "full_trace_vs_fused_jax": r["jaxbt_full_trace"] / r["fused_jax"]}
     print("ratios at 4096 worlds: " + ", ".join(f"{k}={v:.3g}" for k, v in ratios.items()))
-    _report.write_section("tick", markdown(table, generated, batch, gen_batch))
+    _report.write_section("tick", markdown(table, spread, generated, batch, gen_batch))
     _report.emit({
         "bench": "tick", "batch": batch,
         "agent_ticks_per_s": {k: r[k] for k in ("jaxbt", "py_trees", "plain_python", "numpy",
@@ -561,6 +612,7 @@ def main(argv=None) -> None:
         "compile_s": {str(n): generated[n].get("compile_s") for n in (100, 1000)},
         "ratios": ratios,
         "per_batch": {str(B): row for B, row in table.items()},
+        "vs_fused_per_round": {str(B): row for B, row in spread.items()},
         "generated": {str(n): g for n, g in generated.items()},
         "quick": args.quick,
     })

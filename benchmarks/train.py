@@ -18,6 +18,7 @@ Then a profile of our updates alone: time per update and per gradient step, mode
 against the machine's fp32 peak estimated from /proc/cpuinfo.
 
     python benchmarks/train.py [--quick]      # needs the `bench` extra for SB3/sbx
+    python benchmarks/train.py --purejaxrl    # only PPO at PureJaxRL's CartPole configuration
 """
 
 from __future__ import annotations
@@ -122,6 +123,78 @@ ZOO_PPO = dict(
     ent_coef=0.0,
 )
 ZOO_PPO_LR, ZOO_PPO_CLIP = 1e-3, 0.2
+
+# PureJaxRL's own CartPole PPO configuration (its ppo.py: 4 envs x 128 steps, 4 epochs of 4
+# minibatches, 64-64 tanh actor and critic, lr 2.5e-4 annealed, 500k steps). PureJaxRL is not a
+# package, so its code stays out of this project; its rate is the figure measured on this kind
+# of machine (2 cores; one jit of the whole run, compilation excluded, median of 3 seeds).
+PUREJAXRL_STEPS_PER_S = (0.95e5, 1.17e5)
+PUREJAXRL_SEEDS = 3
+
+
+def purejaxrl_config():
+    """Our PPOConfig at exactly PureJaxRL's CartPole settings."""
+    from train.algos.ppo import PPOConfig
+
+    return PPOConfig(
+        total_timesteps=500_000, num_envs=4, n_steps=128, num_minibatches=4, update_epochs=4,
+        learning_rate=2.5e-4, anneal_lr=True, gamma=0.99, gae_lambda=0.95, clip_eps=0.2,
+        clip_value=0.2, ent_coef=0.01, vf_coef=0.5, max_grad_norm=0.5, adam_eps=1e-5,
+        normalize_advantages=True, widths=(64, 64), activation="tanh", shared_torso=False,
+    )
+
+
+def bench_purejaxrl(seeds: int = PUREJAXRL_SEEDS) -> dict[str, Any]:
+    """Env steps/s of whole runs at PureJaxRL's configuration (one jit, compiled once, then one
+    timed run per seed) and each seed's final greedy return over 100 episodes."""
+    import jax
+
+    from train.algos.ppo import make_train
+
+    env, params = cartpole()
+    trainer = make_train(purejaxrl_config(), env, params)
+    start = time.perf_counter()
+    compiled = jax.jit(trainer.train).lower(jax.random.key(0)).compile()
+    compile_s = time.perf_counter() - start
+    rates, returns, last_train = [], [], []
+    for seed in range(seeds):
+        t = time.perf_counter()
+        state, metrics = compiled(jax.random.key(seed))
+        jax.block_until_ready(state.params)
+        rates.append(int(state.env_steps) / (time.perf_counter() - t))
+        returns.append(float(trainer.evaluate(state.params, jax.random.key(99),
+                                              FINAL_EPISODES).mean()))
+        ended = np.asarray(metrics["episodes"])[-20:] > 0
+        last_train.append(float(np.asarray(metrics["episode_return"])[-20:][ended].mean()))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return {"steps_per_s": rates, "median": float(np.median(rates)), "compile_s": compile_s,
+            "load_average": load,
+            "eval_return": returns, "train_return_last_20_updates": last_train,
+            "env_steps": int(state.env_steps)}
+
+
+def purejaxrl_markdown(r: dict[str, Any]) -> str:
+    lo, hi = PUREJAXRL_STEPS_PER_S
+    rates = ", ".join(f"{x:.3g}" for x in r["steps_per_s"])
+    rets = ", ".join(f"{x:.0f}" for x in r["eval_return"])
+    return "\n".join([
+        "## PPO at PureJaxRL's CartPole configuration", "",
+        "Configuration (PureJaxRL's `ppo.py` CartPole-v1 settings): 4 envs x 128 steps, 4 "
+        "epochs of 4 minibatches, 64-64 tanh actor and separate critic, lr 2.5e-4 annealed "
+        "linearly, clip 0.2 (value clipped too), GAE 0.95, gamma 0.99, ent 0.01, vf 0.5, grad "
+        f"norm 0.5, Adam eps 1e-5, 500k steps ({r['env_steps']} env steps in 976 updates). "
+        "The whole run is one jit, compiled once (excluded), then timed once per seed.", "",
+        "| | env steps/s | final greedy return (100 episodes) |", "|---|---|---|",
+        f"| ours, seeds 0-{len(r['steps_per_s']) - 1} | median {r['median']:.3g} ({rates}) | "
+        f"{rets} |",
+        f"| PureJaxRL (figure measured on this kind of machine, same protocol) | {lo:.3g}-"
+        f"{hi:.3g} | 500 |", "",
+        f"Ours / PureJaxRL: {r['median'] / hi:.2f}-{r['median'] / lo:.2f}x (target 1.5x, "
+        f"about 1.6e5 env steps/s). Compile: {r['compile_s']:.1f} s. Load average at the end: "
+        f"{r['load_average']:.1f} on {os.cpu_count()} cores (PureJaxRL's figure is not from this "
+        "process: compare on a quiet machine).",
+    ])
+
 
 
 def ours_ppo_same(steps: int, d: dict = SB3_PPO_DEFAULTS):
@@ -828,8 +901,15 @@ def main() -> None:
                         help="only the profile of our updates, printed (BENCHMARKS.md untouched)")
     parser.add_argument("--compile-breakdown", action="store_true",
                         help="only print compile_breakdown() as JSON (run without a cache)")
+    parser.add_argument("--purejaxrl", action="store_true",
+                        help="only PPO at PureJaxRL's CartPole configuration (its own section)")
     args = parser.parse_args()
     quick = args.quick
+    if args.purejaxrl:
+        result = bench_purejaxrl()
+        _report.write_section("train_purejaxrl", purejaxrl_markdown(result))
+        _report.emit({"bench": "train_purejaxrl", **result})
+        return
     if args.compile_breakdown:
         import json
 
@@ -943,6 +1023,9 @@ def main() -> None:
     log("compile breakdown")
     compiles = compile_breakdown_in_subprocess()
     _report.write_section("train", markdown(same, best, profile, peak, budgets, notes, compiles))
+    if not quick:
+        log("PPO at PureJaxRL's configuration")
+        _report.write_section("train_purejaxrl", purejaxrl_markdown(bench_purejaxrl()))
 
     keys = list(same)
     for lib in ("sb3",):

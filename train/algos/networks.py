@@ -7,7 +7,9 @@ entry's logit becomes `MASKED_LOGIT`, so it gets probability exactly 0 and is ne
 
 from __future__ import annotations
 
+import contextvars
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -45,19 +47,68 @@ def _qr_one_at_a_time(axis_size: int, in_batched: list, a: jax.Array) -> tuple:
     return jax.lax.map(_qr, a), (True, True)
 
 
+# While `init_batched` runs a module's init: the orthogonal kernels asked for so far, as
+# (placeholder, key, shape, scale, dtype); their normal draws are made afterwards, together.
+_DEFERRED: contextvars.ContextVar[list | None] = contextvars.ContextVar("deferred", default=None)
+
+
 def _orthogonal(scale: float) -> nn.initializers.Initializer:
     """`nn.initializers.orthogonal(scale)` for (in, out) kernels, value for value, with the QR
     of a vmapped init (seeds trained at once) taken one matrix at a time (`_qr`)."""
 
     def init(key: jax.Array, shape: Sequence[int], dtype: jnp.dtype = jnp.float32) -> jax.Array:
-        n_rows, n_cols = int(np.prod(shape[:-1])), int(shape[-1])
-        z = jax.random.normal(key, (max(n_rows, n_cols), min(n_rows, n_cols)), dtype)
-        q, r = _qr(z)
-        q = q * jnp.expand_dims(jnp.sign(jnp.diagonal(r)), -2)
-        q = q.T if n_rows < n_cols else q
-        return jnp.array(scale, dtype) * q.reshape(tuple(shape))
+        pending = _DEFERRED.get()
+        if pending is not None:
+            placeholder = jnp.zeros(tuple(shape), dtype)
+            pending.append((placeholder, key, tuple(shape), scale, dtype))
+            return placeholder
+        n = _normal_shape(shape)
+        return _orthogonalise(jax.random.normal(key, n, dtype), shape, scale, dtype)
 
     return init
+
+
+def _normal_shape(shape: Sequence[int]) -> tuple[int, int]:
+    n_rows, n_cols = int(np.prod(shape[:-1])), int(shape[-1])
+    return max(n_rows, n_cols), min(n_rows, n_cols)
+
+
+def _orthogonalise(z: jax.Array, shape: Sequence[int], scale: float, dtype: jnp.dtype
+                   ) -> jax.Array:
+    n_rows, n_cols = int(np.prod(shape[:-1])), int(shape[-1])
+    q, r = _qr(z)
+    q = q * jnp.expand_dims(jnp.sign(jnp.diagonal(r)), -2)
+    q = q.T if n_rows < n_cols else q
+    return jnp.array(scale, dtype) * q.reshape(tuple(shape))
+
+
+def init_batched(module: nn.Module, key: jax.Array, *args: Any) -> Any:
+    """`module.init(key, *args)`, value for value, with the normal draws of its orthogonal
+    kernels made in one vectorised call per dtype instead of one per layer: XLA compiles one
+    draw (threefry and the inverse error function) instead of one per kernel. A draw's value at
+    a flat index depends only on its key and that index, so the longest draw cut to each
+    kernel's size is that kernel's own draw."""
+    pending: list = []
+    token = _DEFERRED.set(pending)
+    try:
+        variables = module.init(key, *args)
+    finally:
+        _DEFERRED.reset(token)
+    # Flax may also call an initialiser inside a trace of its own (a shared submodule) whose
+    # result it drops: only kernels that reached the variables are drawn.
+    kept = {id(x) for x in jax.tree.leaves(variables)}
+    pending = [item for item in pending if id(item[0]) in kept]
+    values: dict[int, jax.Array] = {}
+    for dtype in {item[4] for item in pending}:
+        group = [item for item in pending if item[4] == dtype]
+        longest = max(int(np.prod(_normal_shape(item[2]))) for item in group)
+        keys = jnp.stack([item[1] for item in group])
+        draws = jax.vmap(lambda k, d=dtype, n=longest: jax.random.normal(k, (n,), d))(keys)
+        for row, (placeholder, _, shape, scale, _) in zip(draws, group, strict=True):
+            n = _normal_shape(shape)
+            z = row[: n[0] * n[1]].reshape(n)
+            values[id(placeholder)] = _orthogonalise(z, shape, scale, dtype)
+    return jax.tree.map(lambda x: values.get(id(x), x), variables)
 
 
 class MLP(nn.Module):

@@ -287,7 +287,8 @@ class PPO:
 
     def init(self, key: jax.Array, params: Any = None) -> LearnerState:
         if params is None:
-            params = self.network.init(key, jnp.zeros((self.obs_size,), jnp.float32))
+            params = networks.init_batched(self.network, key,
+                                           jnp.zeros((self.obs_size,), jnp.float32))
         zero = jnp.zeros((), jnp.int32)
         return LearnerState(params, None, self.tx.init(params), None, zero, zero)
 
