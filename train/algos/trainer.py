@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -28,6 +28,7 @@ from train.envs.contract import FunctionalEnv
 class TrainerState:
     """Everything a flat run needs to continue exactly: checkpoint this and resume from it."""
 
+    world_fields: ClassVar[tuple[str, ...]] = ("env",)  # leaves leading with the env batch
     learner: LearnerState
     env: EnvBatchState
     key: jax.Array
