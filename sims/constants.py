@@ -99,6 +99,7 @@ FIND_RADIUS = 16  # choice: cells from the eye's cell the Find scan searches (th
 DROP_NEAR = 8.0  # choice: blocks from the eye within which a dropped item "lies near"
 AT_TARGET = 0.5  # thesis: "At the target, meaning within 0.5 distance units" (horizontal, feet)
 LAYOUT_SEED = 0  # choice: `layout_seed` of the thesis's fixed world (its own seed is not given)
+STAND_OFF = 1.5  # choice: blocks outside the house's rim a builder stands to place a rim block
 NO_DISTANCE = 100.0  # choice: the distance reported when there is nothing of a kind to measure to
 
 

@@ -16,12 +16,13 @@ from flax import struct
 
 from sims import constants as const
 from sims.agent import eye
-from sims.grid import block_at, unflat_index
+from sims.grid import block_at, solid_columns, unflat_index
 from sims.lookup import take
 from sims.observe import observe as base_observe
 from sims.physics import arctan2, length, look_vector, wrap_degrees
 from sims.ray import cast
 from sims.state import Params, World
+from sims.step import agent_box
 from sims.validate import ScenarioError
 
 B = const.Block
@@ -165,6 +166,31 @@ def next_target(world: World, params: Params) -> tuple[jax.Array, jax.Array, jax
     return has, unflat_index(world.grid, jnp.maximum(index, 0)), params.blueprint_blocks[first]
 
 
+def built_up_to(world: World, params: Params, count: jax.Array) -> World:
+    """`world` with its first `count` blueprint blocks already in place (a door with its upper
+    half), except solid ones the agent's body overlaps: missions that start part-way through
+    the house, so training visits every stage of it (roof blocks included)."""
+    grid = world.grid
+    X, Y, Z = grid.shape
+    cells, blocks = params.blueprint_cells, params.blueprint_blocks
+    n = cells.shape[0]
+    cell3 = unflat_index(grid, jnp.maximum(cells, 0))
+    lo, hi = agent_box(world.agent)
+    c = cell3.astype(jnp.float32)
+    eps = 1e-4
+    overlaps = jnp.all((lo < c + 1.0 - eps) & (c < hi - eps), axis=-1)
+    door = blocks == B.DOOR
+    put = (jnp.arange(n) < count) & (cells >= 0) & ~world.blueprint_done & (door | ~overlaps)
+    flat = grid.reshape(-1)
+    index = jnp.where(put, cells, X * Y * Z)  # out of range: dropped
+    flat = flat.at[index].set(blocks.astype(grid.dtype), mode="drop")
+    upper = jnp.where(put & door & (cell3[:, 1] + 1 < Y), cells + Z, X * Y * Z)
+    flat = flat.at[upper].set(jnp.asarray(B.DOOR, grid.dtype), mode="drop")
+    grid = flat.reshape(grid.shape)
+    return world.replace(grid=grid, columns=solid_columns(grid),
+                         blueprint_done=world.blueprint_done | put)
+
+
 def support_face(
     grid: jax.Array, cell: jax.Array, point: jax.Array
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -198,6 +224,28 @@ def support_face(
     face = jnp.where(ok, face, 0).astype(jnp.int32)
     centre = jnp.where(ok, jnp.stack(centre), cell.astype(jnp.float32) + 0.5)
     return jnp.where(ok, jnp.stack(support), -1).astype(jnp.int32), face, centre
+
+
+def stand_point(params: Params, grid_shape: tuple[int, int, int], cell: jax.Array) -> jax.Array:
+    """Where to stand (feet on the house's ground, (3,)) to place a block into blueprint `cell`
+    with a clear view of its support face: `STAND_OFF` outside the footprint's rim for a rim
+    cell (walls, the roof's edge: along a wall the blocks already placed hide the face), under
+    the cell for an inner one (the roof's middle, placed from below)."""
+    cells = params.blueprint_cells
+    flat = jnp.maximum(cells, 0)
+    Y, Z = grid_shape[1], grid_shape[2]
+    xs, ys, zs = flat // (Y * Z), (flat // Z) % Y, flat % Z
+    real = cells >= 0
+    big = jnp.int32(1 << 20)
+    ground = jnp.min(jnp.where(real, ys, big))
+    lo_x, hi_x = jnp.min(jnp.where(real, xs, big)), jnp.max(jnp.where(real, xs, -big))
+    lo_z, hi_z = jnp.min(jnp.where(real, zs, big)), jnp.max(jnp.where(real, zs, -big))
+    x, z = cell[0], cell[2]
+    dx = jnp.where(x == lo_x, -1.0, jnp.where(x == hi_x, 1.0, 0.0))
+    dz = jnp.where(dx != 0, 0.0, jnp.where(z == lo_z, -1.0, jnp.where(z == hi_z, 1.0, 0.0)))
+    centre = cell.astype(jnp.float32) + 0.5
+    return jnp.stack([centre[0] + const.STAND_OFF * dx, ground.astype(jnp.float32),
+                      centre[2] + const.STAND_OFF * dz])
 
 
 def _angles(src: jax.Array, dst: jax.Array, yaw: jax.Array, pitch: jax.Array):
@@ -268,6 +316,7 @@ def house_observations(
         "face_distance": jnp.where(has, face_dist, const.NO_DISTANCE).astype(f32),
         "face_yaw": jnp.where(has, face_yaw, 0.0).astype(f32),
         "face_pitch": jnp.where(has, face_pitch, 0.0).astype(f32),
+        "target_stand": jnp.where(has, stand_point(params, grid.shape, cell), 0.0).astype(f32),
         "target_xz_distance": jnp.where(
             has, jnp.sqrt(dx * dx + dz * dz), const.NO_DISTANCE
         ).astype(f32),
@@ -301,9 +350,9 @@ def house_obs_keys(find: Sequence[int] = (B.LOG,)) -> tuple[str, ...]:
     fixed = (
         "agent_position", "agent_yaw", "agent_pitch", "target_exists", "target_cell",
         "target_block", "target_support", "target_face", "face_distance", "face_yaw",
-        "face_pitch", "target_xz_distance", "aimed_cell", "aimed_face", "target_aimed",
-        "blocks_left", "house_built", "drop_near", "drop_distance", "drop_yaw", "drop_pitch",
-        "drop_position",
+        "face_pitch", "target_stand", "target_xz_distance", "aimed_cell", "aimed_face",
+        "target_aimed", "blocks_left", "house_built", "drop_near", "drop_distance", "drop_yaw",
+        "drop_pitch", "drop_position",
     )
     per_kind = tuple(
         f"nearest_{B(int(k)).name.lower()}_{field}"

@@ -268,3 +268,75 @@ def test_house_observations_have_their_keys_and_stay_finite_under_random_play():
     dist, yaw, _ = house.towards(d, d["target_cell"].astype(jnp.float32) + 0.5)
     assert abs(float(dist) - float(d["target_distance"])) < 1e-3
     assert abs(float(yaw) - float(d["target_yaw"])) < 1e-2
+
+
+def _reference_build(grid, blueprint, count, agent_pos):
+    """`house.built_up_to` in numpy: the first `count` blocks written one at a time."""
+    grid = np.array(grid)
+    lo = np.asarray(agent_pos) - [const.AGENT_HALF_WIDTH, 0.0, const.AGENT_HALF_WIDTH]
+    hi = np.asarray(agent_pos) + [const.AGENT_HALF_WIDTH, const.AGENT_HEIGHT,
+                                   const.AGENT_HALF_WIDTH]
+    placed = []
+    for i, (x, y, z, b) in enumerate(blueprint[:count]):
+        cell = np.asarray([x, y, z], np.float32)
+        inside = np.all((lo < cell + 1 - 1e-4) & (cell < hi - 1e-4))
+        if grid[x, y, z] == b or (inside and b != B.DOOR):
+            continue
+        grid[x, y, z] = b
+        if b == B.DOOR:
+            grid[x, y + 1, z] = B.DOOR
+        placed.append(i)
+    return grid, placed
+
+
+@pytest.mark.parametrize("count", [0, 7, 30, 56])
+def test_built_up_to_places_the_first_blocks_as_the_numpy_reference_does(count):
+    params, static = scenario("house_building")
+    world = sims.reset(jax.random.key(5), params, static)
+    blueprint = static.blueprint
+    # stand the agent in blueprint block 3's cell: that block is skipped, the rest placed
+    x, y, z, _ = blueprint[3]
+    world = world.replace(agent=world.agent.replace(
+        pos=jnp.asarray([x + 0.5, y, z + 0.5], jnp.float32)))
+    built = jax.jit(house.built_up_to)(world, params, jnp.int32(count))
+    want, placed = _reference_build(world.grid, blueprint, count, world.agent.pos)
+    np.testing.assert_array_equal(np.asarray(built.grid), want)
+    np.testing.assert_array_equal(np.asarray(built.columns), np.asarray(
+        sims.grid.solid_columns(built.grid)))
+    done = np.asarray(built.blueprint_done)
+    assert set(np.flatnonzero(done & ~np.asarray(world.blueprint_done))) == set(placed)
+    if count > 3:
+        assert not done[3]  # under the agent
+    obs = OBSERVE(built, params)
+    assert int(obs["blocks_left"]) == len(blueprint) - int(done.sum())
+    assert bool(obs["house_built"]) == bool(done.all())
+    if count == 56:  # all but the cells the agent's body fills (block 3 and the one above)
+        assert 1 <= int(obs["blocks_left"]) <= 2
+        assert np.asarray(obs["target_cell"]).tolist() == [x, y, z]
+
+
+def test_stand_point_is_outside_the_rim_and_under_the_roofs_middle():
+    params, static = scenario("house_building")
+    stand = jax.jit(lambda c: house.stand_point(params, static.grid_shape, c))
+    cells = np.asarray([b[:3] for b in static.blueprint])
+    lo, hi = cells.min(0), cells.max(0)
+    ground = lo[1]
+    off = const.STAND_OFF
+    for x, y, z in [(lo[0], ground, lo[2] + 2), (hi[0], ground + 1, lo[2] + 1),
+                    (lo[0] + 2, ground, lo[2]), (lo[0] + 1, ground, hi[2]),
+                    (lo[0] + 2, hi[1], lo[2] + 2)]:
+        got = np.asarray(stand(jnp.asarray([x, y, z])))
+        want = np.asarray([x + 0.5, ground, z + 0.5], np.float32)
+        if x == lo[0]:
+            want[0] -= off
+        elif x == hi[0]:
+            want[0] += off
+        elif z == lo[2]:
+            want[2] -= off
+        elif z == hi[2]:
+            want[2] += off
+        np.testing.assert_allclose(got, want, atol=1e-6, err_msg=str((x, y, z)))
+    # the rim's stand points lie outside the footprint, the middle's inside it
+    assert float(stand(jnp.asarray([lo[0], ground, lo[2] + 2]))[0]) < lo[0]
+    inner = np.asarray(stand(jnp.asarray([lo[0] + 2, hi[1], lo[2] + 2])))
+    assert lo[0] < inner[0] < hi[0] + 1 and lo[2] < inner[2] < hi[2] + 1

@@ -13,7 +13,17 @@ from sims.constants import Block, Item, Recipe
 from train.nodes.rewards import NodeTrace
 from train.nodes.trainer import make_tree_trainer
 from train.thesis import exp4
-from train.thesis.house_leaves import FORGET_LOG, GOAL, LOG
+from train.thesis.house_leaves import (
+    AIMING,
+    FORGET_LOG,
+    GOAL,
+    HANDOVER,
+    LOG,
+    STRAY,
+    at_stand,
+    manual_move,
+)
+from train.thesis.house_worlds import StagedHouseWorlds, training_worlds
 from train.thesis.rewards import movement_reward, targeting_reward
 
 
@@ -94,8 +104,11 @@ def test_places_at_the_target(env, manual):
     inv = _inventory(planks=40, door=3)
     out = tick(tree.init(), _obs(env, inventory=inv, selected=int(Item.PLANKS),
                                  target_xz_distance=0.2, agent_pitch=0.0))
-    assert bool(out.command["place"]) and bool(out.command["jump"])
-    assert float(out.command["pitch"]) == pytest.approx(constants.TURN_LIMIT)  # looking down
+    assert bool(out.command["jump"]) and not bool(out.command["place"])  # still looking down
+    assert float(out.command["pitch"]) == pytest.approx(constants.TURN_LIMIT)
+    down = tick(tree.init(), _obs(env, inventory=inv, selected=int(Item.PLANKS),
+                                  target_xz_distance=0.2, agent_pitch=90.0))
+    assert bool(down.command["place"]) and bool(down.command["jump"])
     far = tick(tree.init(), _obs(env, inventory=inv, selected=int(Item.PLANKS),
                                  target_xz_distance=1.0))
     assert not bool(far.command["place"]) and bool(far.command["slow"])  # close: slowly
@@ -125,23 +138,34 @@ def _trace():
 
 
 def test_movement_reward_is_table7(env):
-    obs = _obs(env, inventory=_inventory(planks=40, door=3), agent_position=[10.5, 4.0, 4.5])
-    nxt = dict(obs, agent_position=jnp.asarray([10.5, 4.0, 5.5]))  # one block nearer p
-    d0 = np.linalg.norm([0.0, 0.5, 6.0])
-    d1 = np.linalg.norm([0.0, 0.5, 5.0])
+    obs = _obs(env, inventory=_inventory(planks=40, door=3), agent_position=[10.5, 4.0, 4.5],
+               target_stand=[9.0, 4.0, 10.5])
+    nxt = dict(obs, agent_position=jnp.asarray([10.5, 4.0, 5.5]))  # nearer the stand point
+    d0 = np.linalg.norm([1.5, 0.0, 6.0])
+    d1 = np.linalg.norm([1.5, 0.0, 5.0])
     assert float(movement_reward(obs, nxt, _trace())) == pytest.approx(-0.5 + 25 * (d0 - d1),
                                                                        rel=1e-5)
+    short = dict(obs, inventory=jnp.asarray(_inventory()))  # no planks: the goal is the log
+    log = np.asarray([3.5, 4.5, 3.5])
+    e0 = np.linalg.norm(log - [10.5, 4.0, 4.5])
+    e1 = np.linalg.norm(log - [10.5, 4.0, 5.5])
+    assert float(movement_reward(short, dict(short, agent_position=nxt["agent_position"]),
+                                 _trace())) == pytest.approx(-0.5 + 25 * (e0 - e1), rel=1e-5)
     assert float(movement_reward(obs, obs, _trace())) == pytest.approx(-0.5)
 
 
 def test_targeting_reward_is_table7(env):
-    base = _obs(env, face_distance=2.0, agent_position=[12.5, 4.0, 5.0])
+    base = _obs(env, face_distance=2.0, agent_position=[12.5, 4.0, 5.0],
+                target_stand=[12.5, 4.0, 5.5])
     on = dict(base, target_aimed=jnp.asarray(True))
     far = dict(base, face_distance=jnp.asarray(4.5))
+    away = dict(base, agent_position=jnp.asarray([12.5, 4.0, 5.5 - STRAY - 0.1]))
     assert float(targeting_reward(base, base, _trace())) == pytest.approx(-0.5)
     assert float(targeting_reward(base, on, _trace())) == pytest.approx(999.5)
     assert float(targeting_reward(base, far, _trace())) == pytest.approx(-3000.5)
-    inside = dict(on, agent_position=jnp.asarray([10.5, 4.0, 10.5]))  # standing in the cell
+    assert float(targeting_reward(base, away, _trace())) == pytest.approx(-3000.5)
+    inside = dict(on, agent_position=jnp.asarray([10.5, 4.0, 10.5]),  # standing in the cell
+                  target_stand=jnp.asarray([10.5, 4.0, 10.5]))
     assert float(targeting_reward(base, inside, _trace())) == pytest.approx(-0.5)
 
 
@@ -158,3 +182,81 @@ def test_learned_tree_trains_both_nodes_in_one_rollout(env):
     both = move & np.asarray(emitted[exp4.TARGETING].valid)
     # both may act in one tick only where the plan set the goal and the aim: it never does
     assert not both.any()
+
+
+class _Board(dict):
+    """A blackboard view for calling a leaf's function directly."""
+
+    def __init__(self, values, known=()):
+        super().__init__(values)
+        self._known = set(known)
+
+    def known(self, name):
+        return jnp.asarray(name in self._known)
+
+
+def _move(env, goal, **fields):
+    obs = _obs(env, agent_yaw=0.0, agent_pitch=0.0, **fields)
+    return manual_move().fn(obs, _Board({GOAL: jnp.asarray(goal, jnp.float32)})).command
+
+
+def _around(**cells):
+    """A 3x4x3 surroundings window (x, y from feet-1, z) of air over a dirt floor; the agent at
+    (12.5, 4, 5.5) looks +z, so the cell ahead is (1, ., 2)."""
+    s = np.zeros((3, 4, 3), np.int32)
+    s[:, 0, :] = Block.DIRT
+    for where, block in cells.items():
+        x, y, z = (int(c) for c in where[1:])
+        s[x, y, z] = block
+    return s
+
+
+def test_manual_move_jumps_a_step_and_mines_where_a_jump_cannot_clear(env):
+    goal = [12.5, 4.0, 12.0, 0.0]  # straight ahead
+    at = dict(agent_position=[12.5, 4.0, 5.5])
+    feet = np.zeros(8, bool)
+    feet[0] = True  # a block ahead of the feet
+    step = _move(env, goal, blocked=feet, surroundings=_around(c112=Block.DIRT), **at)
+    assert bool(step["jump"]) and int(step["attack"]) == 0
+    # leaves overhead: a jump cannot clear the step, so it mines the block ahead of the feet
+    roofed = _move(env, goal, blocked=feet, aimed_block=int(Block.DIRT),
+                   surroundings=_around(c112=Block.DIRT, c131=Block.LEAVES), **at)
+    assert not bool(roofed["jump"]) and int(roofed["attack"]) == 1
+    assert float(roofed["pitch"]) == pytest.approx(constants.TURN_LIMIT)  # toward 45 down
+    # a block at head height ahead: mined at eye level
+    head = _move(env, goal, aimed_block=int(Block.LEAVES),
+                 surroundings=_around(c122=Block.LEAVES), **at)
+    assert int(head["attack"]) == 1 and float(head["pitch"]) == pytest.approx(0.0)
+    # the house's own blocks are never mined: it side-steps toward the goal's side instead
+    wall = _move(env, [14.5, 4.0, 12.0, 0.0], blocked=feet, aimed_block=int(Block.PLANKS),
+                 surroundings=_around(c112=Block.PLANKS, c122=Block.PLANKS), **at)
+    assert int(wall["attack"]) == 0 and int(wall["strafe"]) != 0
+
+
+def test_the_learned_place_hands_over_near_the_stand_point_with_slack(env):
+    stand = [9.0, 4.0, 10.5]
+    near = _obs(env, agent_position=[9.0 + 0.8 * HANDOVER, 4.0, 10.5], target_stand=stand,
+                face_distance=2.0)
+    slack = _obs(env, agent_position=[9.0 + 0.5 * (HANDOVER + STRAY), 4.0, 10.5],
+                 target_stand=stand, face_distance=2.0)
+    gone = _obs(env, agent_position=[9.0 + 1.1 * STRAY, 4.0, 10.5], target_stand=stand,
+                face_distance=2.0)
+    fresh, aiming = _Board({}), _Board({}, known=[AIMING])
+    assert bool(at_stand(near, fresh)) and bool(at_stand(near, aiming))
+    assert not bool(at_stand(slack, fresh)) and bool(at_stand(slack, aiming))
+    assert not bool(at_stand(gone, aiming))
+    out_of_reach = dict(near, face_distance=jnp.asarray(4.0))
+    assert not bool(at_stand(out_of_reach, fresh))
+
+
+def test_training_worlds_start_at_random_stages_of_the_house():
+    staged = training_worlds("roof", max_logs=5)
+    assert isinstance(staged, StagedHouseWorlds) and staged.time_limit < exp4.worlds().time_limit
+    pool = staged.make_pool(jax.random.key(0), 16)
+    left = np.asarray(pool.obs["blocks_left"])
+    logs = np.asarray(pool.obs["inventory"][:, Item.LOG])
+    n = int(np.sum(np.asarray(staged.params.blueprint_cells) >= 0))
+    assert left.min() >= 1 and left.max() <= n and len(set(left.tolist())) > 4
+    assert logs.min() >= 0 and logs.max() <= 5 and len(set(logs.tolist())) > 1
+    with pytest.raises(ValueError, match="max_logs"):
+        training_worlds("roof", max_logs=-1)

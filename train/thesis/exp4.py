@@ -29,13 +29,12 @@ import numpy as np
 
 from jaxbt import CompiledTree, Fallback, LearningAction, Node, Parallel, Sequence, compile
 from sims import commands
-from sims.house import observe as house_observe
 from train.algos.dqn import DQNConfig
 from train.envs.worlds import SimWorlds
 from train.nodes.learners import NodeLearner
 from train.nodes.trainer import TreeLearningSetup, TreeTrainer, train_tree
 from train.thesis.budgets import Budget, ExperimentError, budget_of
-from train.thesis.exp1 import dqn_algorithm
+from train.thesis.exp1 import dqn_algorithm, evaluation_params
 from train.thesis.house_leaves import (
     AIM,
     GOAL,
@@ -44,12 +43,12 @@ from train.thesis.house_leaves import (
     house_conditions,
     manual_move,
 )
+from train.thesis.house_worlds import HOUSES, training_worlds, worlds
 from train.thesis.rewards import movement_reward, targeting_reward
 from train.thesis.spaces import house_actions as node_actions
 from train.thesis.spaces import movement_observation, targeting_observation
 
 MOVEMENT, TARGETING = "Movement", "Targeting"
-HOUSES = ("walls", "roof")
 CONFIGURATIONS = ("Manual", "Learned")
 MISSIONS = 25
 """Table 8's evaluation missions per configuration and house."""
@@ -74,10 +73,11 @@ def gather(c: Mapping[str, Node], a: Mapping[str, Node]) -> Node:
 
 def place(c: Mapping[str, Node], a: Mapping[str, Node], learned: bool) -> Node:
     """Figure 40: select, move to p (slowly when close), jump, look down, place; Figure 42
-    (learned): select, move until the face is in range, aim at the face, place."""
+    (learned): select, move to the stand point (`sims.house.stand_point`: the support face in
+    plain view), aim at the face, place."""
     select = Fallback([c["b selected?"], a["select b"]])
     if learned:
-        return Sequence([select, Fallback([c["face in range?"], a["move to p"]]),
+        return Sequence([select, Fallback([c["at stand?"], a["move to stand"]]),
                          Fallback([c["target aimed?"], a["aim at face"]]), a["place"]],
                         name="Place: b at p")
     move = Fallback([c["at p?"], Sequence([c["close to p?"], a["move slowly to p"]]),
@@ -128,14 +128,6 @@ def learned_tree() -> Node:
                     name="Learned house")
 
 
-def worlds(house: str = "roof", **overrides: Any) -> SimWorlds:
-    """The house_building scenario (random layouts) with the house's observation."""
-    if house not in HOUSES:
-        raise ExperimentError(f"house must be one of {HOUSES}, got {house!r}")
-    return SimWorlds("house_building", {"roof": house == "roof", **overrides},
-                     observe=house_observe)
-
-
 def compile_house(tree: Node, env: SimWorlds, policies: Mapping[str, Any] | None = None
                   ) -> CompiledTree:
     return compile(tree, obs=env.example_obs(), command=commands.noop(),
@@ -160,7 +152,7 @@ def learning_setup(budget: str | Budget, env: SimWorlds | None = None) -> TreeLe
     budget = budget_of(budget)
     algo = house_dqn(budget)
     return TreeLearningSetup(
-        tree=learned_tree(), env=env or worlds("roof"), blackboard=blackboard(),
+        tree=learned_tree(), env=env or training_worlds("roof"), blackboard=blackboard(),
         learners={MOVEMENT: NodeLearner(algo, reward=movement_reward,
                                         reward_scale=MOVEMENT_SCALE),
                   TARGETING: NodeLearner(algo, reward=targeting_reward,
@@ -272,16 +264,17 @@ def train(budget: str | Budget, key: jax.Array, log_dir: str | Path | None = Non
                    int(result.state.env_steps), time.perf_counter() - start)
 
 
-def tree_for(configuration: str, trained: Trained | None, env: SimWorlds
-             ) -> tuple[CompiledTree, Any]:
-    """The compiled tree and tick parameters of a configuration (Learned acts greedily)."""
+def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
+             mode: str = "predict") -> tuple[CompiledTree, Any]:
+    """The compiled tree and tick parameters of a configuration (Learned acts as `mode`
+    says: `Budget.eval_mode`)."""
     if configuration == "Manual":
         return compile_house(manual_tree(), env), {}
     if trained is None:
         raise ExperimentError("the Learned configuration needs a trained tree")
     policies = dict(trained.trainer.tree.policies)
-    return compile_house(learned_tree(), env, policies), trained.trainer.greedy_params(
-        trained.params)
+    return compile_house(learned_tree(), env, policies), evaluation_params(
+        trained.trainer, trained.params, mode)
 
 
 def table_markdown(rows: list[dict[str, Any]]) -> str:
@@ -356,7 +349,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     for house in HOUSES:
         env = worlds(house)
         for name in CONFIGURATIONS:
-            tree, params = tree_for(name, trained, env)
+            tree, params = tree_for(name, trained, env, budget.eval_mode)
             result = evaluate(tree, params, env, missions, k_eval, max_steps)
             rows.append({"configuration": name, "house": house, **result.summary()})
             write_results(out, rows, meta, trained.curves)

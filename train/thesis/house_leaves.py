@@ -29,17 +29,30 @@ CLOSE = 2.0
 """`close to p?`: within this many blocks (horizontal, feet) the manual tree moves slowly."""
 
 TARGETING_RANGE = constants.REACH - 0.5
-"""The learned Place: the face within this distance of the eye is Targeting's; beyond it
-Movement takes over (and Targeting's episode ends with Table 7's -3000)."""
+"""The learned Place: Targeting's face must stay within this distance of the eye."""
 
-GOAL, AIM, LOG = "goal", "aim", "log"
+HANDOVER = constants.AT_TARGET
+"""The learned Place: Movement brings the feet this close (horizontally) to the stand point
+(`obs["target_stand"]`, where the support face is in plain view) before Targeting starts."""
+
+STRAY = 1.5
+"""Targeting keeps the place while its feet stay this close to the stand point (and the face
+in range); beyond, Movement takes over and Targeting's episode ends with Table 7's -3000. The
+gap to `HANDOVER` is its slack, so a slow step does not end its episode."""
+
+LOOKING_DOWN = 89.0
+"""`look down` succeeds once the pitch is this far down (it turns at most TURN_LIMIT a tick)."""
+
+GOAL, AIM, AIMING, LOG = "goal", "aim", "aiming", "log"
 
 
 def blackboard() -> tuple[Entry, ...]:
-    """The entries: `goal` (x, y, z, slow) and `aim` (1.0) live one tick; `log` is Find's
+    """The entries: `goal` (x, y, z, slow) and `aim` (1.0) live one tick; `aiming` (set with
+    `aim`) is still known the tick after, for `at stand?`'s hysteresis; `log` is Find's
     cell, forgotten after `FORGET_LOG` ticks."""
     return (Entry(GOAL, (4,), jnp.float32, 0.0, forget_after=1),
             Entry(AIM, (), jnp.float32, 0.0, forget_after=1),
+            Entry(AIMING, (), jnp.float32, 0.0, forget_after=2),
             Entry(LOG, (3,), jnp.int32, -1, forget_after=FORGET_LOG))
 
 
@@ -97,13 +110,14 @@ def log_drop_reachable(obs) -> jax.Array:
 
 def movement_goal(obs) -> jax.Array:
     """The point Movement heads for, from the observation alone (for its reward): the log drop
-    lying near, else the nearest log, while logs are short; else the next blueprint cell."""
+    lying near, else the nearest log, while logs are short; else the next block's stand
+    point (`move to stand`)."""
     short = ~_enough(obs) | ((obs["inventory"][obs["target_block"]] < 1)
                              & ~can_craft(obs["inventory"], _recipe(obs)))
     drop = log_drop_reachable(obs)
     log = cell_centre(obs["nearest_log_cell"])
     goal = jnp.where(drop, obs["drop_position"][Item.LOG], log)
-    return jnp.where(short, goal, cell_centre(obs["target_cell"]))
+    return jnp.where(short, goal, obs["target_stand"])
 
 
 def goal_distance(obs, point: jax.Array) -> jax.Array:
@@ -112,6 +126,24 @@ def goal_distance(obs, point: jax.Array) -> jax.Array:
 
 
 # ---------------------------------------------------------------- conditions
+
+
+def stand_distance(obs) -> jax.Array:
+    """Feet to the stand point, horizontally."""
+    d = obs["agent_position"] - obs["target_stand"]
+    return jnp.sqrt(d[0] * d[0] + d[2] * d[2])
+
+
+def targeting_keeps(obs) -> jax.Array:
+    """Targeting's place still holds: near the stand point and the face in range."""
+    return (stand_distance(obs) <= STRAY) & (obs["face_distance"] <= TARGETING_RANGE)
+
+
+def at_stand(obs, bb) -> jax.Array:
+    """The learned Place's hand-over (hysteresis): within `HANDOVER` of the stand point to
+    start aiming; `targeting_keeps` to go on once Targeting aimed last tick."""
+    start = (stand_distance(obs) <= HANDOVER) & (obs["face_distance"] <= TARGETING_RANGE)
+    return jnp.where(bb.known(AIMING), targeting_keeps(obs), start)
 
 
 def house_conditions() -> dict[str, Condition]:
@@ -134,7 +166,7 @@ def house_conditions() -> dict[str, Condition]:
         "b selected?": c("b selected?", lambda o: o["selected"] == o["target_block"]),
         "at p?": c("at p?", lambda o: o["target_xz_distance"] <= constants.AT_TARGET),
         "close to p?": c("close to p?", lambda o: o["target_xz_distance"] <= CLOSE),
-        "face in range?": c("face in range?", lambda o: o["face_distance"] <= TARGETING_RANGE),
+        "at stand?": Condition("at stand?", at_stand),
         "target aimed?": c("target aimed?", placeable_aimed),
     }
 
@@ -172,10 +204,13 @@ def house_actions() -> dict[str, Action | Remember | IsKnown | Forget]:
         "select b": Action("select b", lambda obs, bb: act(SUCCESS, select=obs["target_block"])),
         "move slowly to p": _go("move slowly to p", target, slow=True),
         "move to p": _go("move to p", target),
+        "move to stand": _go("move to stand", lambda obs, bb: obs["target_stand"]),
         "jump": Action("jump", lambda obs, bb: act(SUCCESS, jump=True, forward=0, strafe=0)),
         "look down": Action("look down", lambda obs, bb: act(
-            SUCCESS, pitch=jnp.clip(90.0 - obs["agent_pitch"], 0.0, constants.TURN_LIMIT))),
-        "aim at face": Action("aim at face", lambda obs, bb: act(RUNNING, bb={AIM: 1.0})),
+            jnp.where(obs["agent_pitch"] >= LOOKING_DOWN, SUCCESS, RUNNING),
+            pitch=jnp.clip(90.0 - obs["agent_pitch"], 0.0, constants.TURN_LIMIT))),
+        "aim at face": Action("aim at face",
+                              lambda obs, bb: act(RUNNING, bb={AIM: 1.0, AIMING: 1.0})),
         "place": Action("place", lambda obs, bb: act(RUNNING, place=True, forward=0, strafe=0,
                                                      attack=0)),
         "stop attack": Action("stop attack", lambda obs, bb: act(SUCCESS, attack=0)),
@@ -185,31 +220,62 @@ def house_actions() -> dict[str, Action | Remember | IsKnown | Forget]:
 # ---------------------------------------------------------------- the manual motor layer
 
 
-def head_blocked(obs) -> jax.Array:
-    """A solid block at head height just ahead of the agent (`obs["blocked"]` is the feet's)."""
+def _solid(block: jax.Array) -> jax.Array:
+    return (block != Block.AIR) & (block != Block.DOOR)
+
+
+def _ahead(obs) -> jax.Array:
+    """The (x, z) offset, each -1..1, of the cell just ahead of the agent's feet."""
     yaw = jnp.deg2rad(obs["agent_yaw"])
     p = obs["agent_position"]
     probe = p[jnp.asarray([0, 2])] + 0.6 * jnp.stack([-jnp.sin(yaw), jnp.cos(yaw)])
-    off = jnp.clip(jnp.floor(probe) - jnp.floor(p[jnp.asarray([0, 2])]), -1, 1).astype(jnp.int32)
-    b = obs["surroundings"][1 + off[0], 2, 1 + off[1]]
-    return (b != Block.AIR) & (b != Block.DOOR)
+    return jnp.clip(jnp.floor(probe) - jnp.floor(p[jnp.asarray([0, 2])]), -1, 1).astype(jnp.int32)
+
+
+def head_blocked(obs) -> jax.Array:
+    """A solid block at head height just ahead of the agent (`obs["blocked"]` is the feet's)."""
+    off = _ahead(obs)
+    return _solid(obs["surroundings"][1 + off[0], 2, 1 + off[1]])
+
+
+def can_step_up(obs) -> jax.Array:
+    """A jump clears the block ahead of the feet: free above the head, ahead at head height and
+    ahead one higher (where the head goes)."""
+    off = _ahead(obs)
+    s = obs["surroundings"]
+    return ~(_solid(s[1, 3, 1]) | _solid(s[1 + off[0], 2, 1 + off[1]])
+             | _solid(s[1 + off[0], 3, 1 + off[1]]))
+
+
+MINE_FEET_PITCH = 45.0
+"""Degrees down at which the eye ray meets the block ahead of the feet."""
 
 
 def manual_move() -> Action:
     """Figure 40's `move to p` (slowly when the goal says so): turn toward the goal, walk
-    forward when roughly facing it; when a block is in the way, jump (a step), side-step right
-    (a trunk) and mine what is ahead at eye height (leaves overhead); else stops attacking."""
+    forward when roughly facing it. When a block is in the way it mines the block ahead at head
+    height, else jumps the block at the feet where a jump clears it, else mines that block
+    (leaves overhead, a pit's rim), standing still, but never the house's own blocks (it
+    side-steps along them, toward the goal's side); it side-steps right as it jumps (a trunk)."""
     lim = constants.TURN_LIMIT
 
     def fn(obs, bb):
         goal = bb[GOAL]
         _, yaw, _ = towards(obs, goal[:3])
         facing = jnp.abs(yaw) < 45.0
-        stuck = (obs["blocked"][0] | head_blocked(obs)) & facing
+        head, feet = head_blocked(obs), obs["blocked"][0]
+        stuck = (feet | head) & facing
+        jump = stuck & ~head & can_step_up(obs)
+        mine = stuck & ~jump
+        house = (obs["aimed_block"] == Block.PLANKS) | (obs["aimed_block"] == Block.DOOR)
+        aim = jnp.where(head, 0.0, MINE_FEET_PITCH)
         return act(RUNNING, turn=jnp.clip(yaw, -lim, lim), forward=jnp.where(facing, 1, 0),
-                   strafe=jnp.where(stuck, 1, 0), attack=jnp.where(stuck, 1, 0),
-                   pitch=jnp.where(stuck, jnp.clip(-obs["agent_pitch"], -lim, lim), 0.0),
-                   slow=goal[3] > 0.5, jump=stuck)
+                   strafe=jnp.where(jump, 1, jnp.where(mine & house,
+                                                       jnp.where(yaw >= 0, 1, -1), 0)),
+                   attack=jnp.where(mine & ~house, 1, 0),
+                   pitch=jnp.where(mine, jnp.clip(aim - obs["agent_pitch"], -lim, lim),
+                                   jnp.clip(-obs["agent_pitch"], -lim, lim)),
+                   slow=goal[3] > 0.5, jump=jump)
     return Action("move to goal", fn)
 
 
@@ -226,8 +292,10 @@ def manual_aim() -> Action:
 
 
 __all__ = [
-    "AIM", "CLOSE", "DOOR_PLANKS", "FORGET_LOG", "GOAL", "LOG", "LOG_PLANKS", "TARGETING_RANGE",
-    "blackboard", "body_overlaps_target", "cell_centre", "goal_distance", "house_actions",
-    "house_conditions", "manual_aim", "manual_move", "movement_goal", "placeable_aimed",
-    "planks_held", "planks_needed",
+    "AIM", "AIMING", "CLOSE", "DOOR_PLANKS", "FORGET_LOG", "GOAL", "HANDOVER", "LOG",
+    "LOG_PLANKS", "LOOKING_DOWN", "MINE_FEET_PITCH", "STRAY", "TARGETING_RANGE", "blackboard",
+    "body_overlaps_target", "can_step_up", "at_stand", "cell_centre", "goal_distance",
+    "head_blocked", "house_actions", "house_conditions", "manual_aim", "manual_move",
+    "movement_goal", "placeable_aimed", "planks_held", "planks_needed", "stand_distance",
+    "targeting_keeps",
 ]

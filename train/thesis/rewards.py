@@ -17,10 +17,10 @@ import jax.numpy as jnp
 from sims.env import FightRewardWeights
 from train.nodes.rewards import NodeTrace, Obs, StatusReward
 from train.thesis.house_leaves import (
-    TARGETING_RANGE,
     goal_distance,
     movement_goal,
     placeable_aimed,
+    targeting_keeps,
 )
 
 
@@ -61,7 +61,8 @@ class MovementReward:
 @dataclass(frozen=True)
 class TargetingReward:
     """Table 7, *Targeting: `step` per tick, `target` when placing would now fill the target
-    cell, `strayed` when the face is beyond `TARGETING_RANGE` (Movement takes over)."""
+    cell, `strayed` when it leaves its place (`house_leaves.targeting_keeps`: Movement takes
+    over)."""
 
     step: float = -0.5
     target: float = 1000.0
@@ -70,7 +71,7 @@ class TargetingReward:
     def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
         del obs, node
         on = placeable_aimed(next_obs)
-        far = next_obs["face_distance"] > TARGETING_RANGE
+        far = ~targeting_keeps(next_obs)
         return (jnp.float32(self.step) + jnp.where(on, self.target, 0.0)
                 + jnp.where(far & ~on, self.strayed, 0.0))
 
