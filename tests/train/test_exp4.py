@@ -260,3 +260,19 @@ def test_training_worlds_start_at_random_stages_of_the_house():
     assert logs.min() >= 0 and logs.max() <= 5 and len(set(logs.tolist())) > 1
     with pytest.raises(ValueError, match="max_logs"):
         training_worlds("roof", max_logs=-1)
+
+
+@pytest.mark.parametrize("targeting", [False, True])
+def test_every_node_action_sets_the_walk(targeting):
+    """No action leaves the walk at "no change": the agent's walk persists in the simulator, and
+    neither node observes it (Targeting would inherit Movement's walk and stray)."""
+    from sims.commands import noop
+    from train.thesis.spaces import house_actions
+
+    obs = _obs(exp4.worlds("walls"))
+    template = noop()
+    for action in house_actions(targeting):
+        command = action.fn(obs, {}).command
+        for field in ("forward", "strafe"):
+            assert field in command, (action.name, field)
+            assert int(command[field]) != int(template[field]), (action.name, field)

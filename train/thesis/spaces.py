@@ -148,16 +148,20 @@ def _motion(name: str, slow: bool, **fields: Any) -> Action:
 
 def house_actions(targeting: bool) -> tuple[Action, ...]:
     """Section 7.2's action space: 8 moves, turn left/right, pitch up/down (Targeting only),
-    jump, no-op; Targeting's moves are slow (`slow`) and its turns finer."""
+    jump, no-op; Targeting's moves are slow (`slow`) and its turns finer. Every action sets the
+    walk: a move walks its way, the others stand still, so no choice carries on a walk that a
+    node (or the other node, before it took over) chose earlier and its observation lacks."""
     turn = TARGETING_TURN if targeting else MOVEMENT_TURN
     moves = [commands.move(d) for d in commands.COMPASS]
     out = [_motion(f"move {d}", targeting, forward=int(m["forward"]), strafe=int(m["strafe"]),
                    attack=0) for d, m in zip(commands.COMPASS, moves, strict=True)]
-    out += [_motion("turn left", targeting, turn=-turn),
-            _motion("turn right", targeting, turn=turn)]
+    still = {"forward": 0, "strafe": 0, "attack": 0}  # the agent's walk persists otherwise
+    out += [_motion("turn left", targeting, turn=-turn, **still),
+            _motion("turn right", targeting, turn=turn, **still)]
     if targeting:
-        out += [_motion("pitch up", True, pitch=-turn), _motion("pitch down", True, pitch=turn)]
-    out += [_motion("jump", targeting, jump=True), _motion("no-op", targeting)]
+        out += [_motion("pitch up", True, pitch=-turn, **still),
+                _motion("pitch down", True, pitch=turn, **still)]
+    out += [_motion("jump", targeting, jump=True, **still), _motion("no-op", targeting, **still)]
     return tuple(out)
 
 
