@@ -11,12 +11,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +60,24 @@ def _output_folder(path: str | Path) -> Path:
         raise CommandError(f"--out {out}: cannot be created ({err.strerror})") from None
     if not os.access(out, os.W_OK):
         raise CommandError(f"--out {out}: is not writable")
-    return out
+    return _process_folder(out)
+
+
+def _process_folder(out: Path) -> Path:
+    """Process 0 of a multi-process run writes the results folder; any other process works in
+    a scratch copy of it (what --resume reads), removed when the command ends."""
+    import atexit
+    import shutil
+    import tempfile
+
+    from train.io.distributed import is_main_process
+
+    if is_main_process():
+        return out
+    scratch = Path(tempfile.mkdtemp(prefix="jaxbt-process-"))
+    atexit.register(shutil.rmtree, scratch, True)
+    shutil.copytree(out, scratch, dirs_exist_ok=True, ignore=shutil.ignore_patterns("logs"))
+    return scratch
 
 
 def _policy_file(path: str) -> Path:
@@ -183,6 +201,8 @@ def cmd_train(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     from train.thesis import exp1 as ex
 
+    if args.name == "all":
+        return cmd_experiment_all(args, argv)
     if args.name in ("exp2", "exp3"):
         return cmd_experiment23(args, argv)
     if args.name == "exp4":
@@ -192,11 +212,36 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     configs = args.only.split(",") if args.only else None
     rows = ex.run_experiment(args.name, out, budget, configs, args.seed, _overrides(args),
                              progress=not args.no_progress, command=_command_line(argv),
-                             resume=args.resume)
+                             resume=args.resume, seeds=args.seeds)
     print()
     _print_table(rows)
     print(f"results: {out}/ (table.md, table.json, episodes.json, learning_curves.png, "
           "box_*.png, checkpoints/)")
+    return 0
+
+
+ALL_EXPERIMENTS: tuple[str, ...] = ("exp1", "exp2", "exp3")
+"""What `jaxbt experiment all` runs, in order (an experiment joins once it takes --seeds)."""
+
+
+def cmd_experiment_all(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    """Every experiment of `ALL_EXPERIMENTS` into `<--out>/<name>` (default results/<name>),
+    then their tables and conclusions into `--results-md` with the command."""
+    from train.thesis.report import results_markdown
+
+    if args.only or args.checkpoint:
+        raise CommandError("experiment all takes no --only or --checkpoint")
+    parent = Path(args.out) if args.out else Path("results")
+    folders = {}
+    for name in ALL_EXPERIMENTS:
+        one = argparse.Namespace(**{**vars(args), "name": name, "out": str(parent / name)})
+        print(f"== {name}", flush=True)
+        cmd_experiment(one, argv)
+        folders[name] = parent / name
+    target = Path(args.results_md)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_text(results_markdown(_command_line(argv), folders))
+    print(f"tables and conclusions: {target}")
     return 0
 
 
@@ -206,6 +251,8 @@ def cmd_experiment4(args: argparse.Namespace, argv: Sequence[str] | None) -> int
 
     if args.only or args.resume or args.checkpoint:
         raise CommandError("exp4 takes no --only, --resume or --checkpoint")
+    if args.seeds != 1:
+        raise CommandError("exp4 takes no --seeds yet")
     budget = _budget(args, "full")
     name = "quick" if args.quick else (args.budget or "full")
     out = _output_folder(args.out if args.out else Path("results") / "exp4")
@@ -227,7 +274,7 @@ def cmd_experiment23(args: argparse.Namespace, argv: Sequence[str] | None) -> in
     out = _output_folder(args.out if args.out else Path("results") / args.name)
     configs = args.only.split(",") if args.only else None
     common = dict(budget=budget, configs=configs, seed=args.seed,
-                  progress=not args.no_progress, command=_command_line(argv))
+                  progress=not args.no_progress, command=_command_line(argv), seeds=args.seeds)
     if args.name == "exp2":
         rows = exp2.run_exp2(out, checkpoint=checkpoint, resume=args.resume, **common)
         claims = exp2.claims_markdown(rows)
@@ -292,6 +339,38 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
                    help="continue a cut run in the same --out from its first unfinished row")
 
 
+def _scale_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--devices", type=_positive, default=None,
+                   help="split the worlds over N devices (on a CPU: N XLA CPU devices)")
+    p.add_argument("--processes", type=_positive, default=None,
+                   help="one of P processes training together (jax.distributed)")
+    p.add_argument("--process-id", type=int, default=None, help="this process, 0 to P-1")
+    p.add_argument("--coordinator", default=None, help="HOST:PORT of process 0")
+
+
+@contextlib.contextmanager
+def _scaled(args: argparse.Namespace) -> Iterator[None]:
+    """The processes and device mesh that --processes/--devices ask for, around a command."""
+    names = ("processes", "process_id", "coordinator")
+    given = [getattr(args, n, None) is not None for n in names]
+    if any(given) and not all(given):
+        raise CommandError("--processes, --process-id and --coordinator go together")
+    devices = getattr(args, "devices", None)
+    if not any(given) and devices is None:
+        yield
+        return
+    import jax
+
+    from train.io import distributed
+
+    if all(given):
+        distributed.initialize(args.processes, args.process_id, args.coordinator)
+    elif jax.default_backend() == "cpu" and devices > len(jax.devices()):
+        distributed.use_cpu_devices(devices)
+    with distributed.training_mesh(distributed.world_mesh(devices)):
+        yield
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="jaxbt", description=(
         "Behavior trees with learning nodes, trained in a JAX simulator (Experiment 1)."))
@@ -313,17 +392,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="results folder (results/<configuration>)")
     p.add_argument("--quick", action="store_true", help="the quick budget")
     _budget_options(p, "quick")
+    _scale_options(p)
     p.set_defaults(run=cmd_train)
 
     p = sub.add_parser("experiment", help="run every configuration of an experiment")
-    p.add_argument("name", choices=("exp1", "exp2", "exp3", "exp4"))
+    p.add_argument("name", choices=("exp1", "exp2", "exp3", "exp4", "all"),
+                   help="an experiment, or all of them (writes --results-md)")
     p.add_argument("--checkpoint", default=None,
                    help="exp2: the Experiment 1 'DQN 8 move stop' policy to reuse (trained "
                         "first when not given)")
     p.add_argument("--out", default=None, help="results folder (results/<name>)")
     p.add_argument("--quick", action="store_true", help="the quick budget")
     p.add_argument("--only", default=None, help="comma-separated configuration names")
+    p.add_argument("--seeds", type=_positive, default=1,
+                   help="seeds per learned row, trained together (--seed, --seed + 1, ...); "
+                        "tables give the mean over seeds with a 95%% interval")
+    p.add_argument("--results-md", default="docs/results.md",
+                   help="experiment all: where the tables and conclusions go")
     _budget_options(p, "full")
+    _scale_options(p)
     p.set_defaults(run=cmd_experiment)
 
     p = sub.add_parser("eval", help="evaluate a saved policy or a fixed tree over 50 missions")
@@ -358,11 +445,24 @@ EXPECTED_ERRORS: tuple[type[BaseException], ...] = (ValueError, TypeError, OSErr
 non-finite run): one line and exit code 2; anything else is a bug and keeps its traceback."""
 
 
+def _compilation_cache() -> None:
+    """Compiled programs persist between runs (train.io.cache); a folder that cannot be made
+    costs only the cache, so it is a warning."""
+    from train.io.cache import enable_compilation_cache
+
+    try:
+        enable_compilation_cache()
+    except OSError as err:
+        print(f"warning: {err.strerror}; compiling without a persistent cache", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `jaxbt` script."""
     args = build_parser().parse_args(argv)
+    _compilation_cache()
     try:
-        return int(args.run(args, argv) or 0)
+        with _scaled(args):
+            return int(args.run(args, argv) or 0)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -17,6 +17,14 @@ import jax
 import numpy as np
 
 from train.io.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from train.io.distributed import (
+    MeshTrainer,
+    agree_on_step,
+    current_mesh,
+    is_main_process,
+    needs_mesh,
+    world_mesh,
+)
 from train.io.metrics import (
     CsvSink,
     NonFiniteError,
@@ -57,15 +65,22 @@ def run_training(
     progress: bool = True,
     resume: bool = False,
     checkpoint_every: int = 1,
+    mesh: Any = None,
 ) -> tuple[Any, dict[str, np.ndarray]]:
     """Train `trainer` for `total_updates` updates (default: its whole run) from `key`.
 
     Returns the final state and the history of this call's updates: one float64 column per
-    metric ("ppo/value_loss", ...), with "update" (1-based, counted from the start of the run)
+    metric ("ppo/value_loss", ...; the prefix is the trainer's `metric_prefix` where it has one,
+    else named after its config), with "update" (1-based, counted from the start of the run)
     and "env_steps" where the trainer reports it. With `log_dir`, metrics go to
     `log_dir/metrics.csv` and TensorBoard event files in `log_dir`. With `checkpoint_dir`, the
     state is saved atomically to `checkpoint_dir/checkpoint.jbt`; `resume=True` loads it (if
     present) and continues, and refuses a checkpoint of another config or start key.
+
+    With `mesh` (`train.io.distributed.world_mesh`, a device count, or the mesh of an enclosing
+    `training_mesh` block; always in a multi-process run) the worlds are split over its
+    devices, only process 0 writes logs and checkpoints, every process resumes from the
+    checkpoint, and the returned state is gathered onto every host.
     """
     config = trainer.config
     chunk = int(config.updates_per_call)
@@ -79,9 +94,18 @@ def run_training(
         raise ValueError(f"run_training: checkpoint_every must be >= 1, got {checkpoint_every}")
     if resume and checkpoint_dir is None:
         raise ValueError("run_training: resume=True needs a checkpoint_dir")
-    prefix = metric_prefix(config)
+    prefix = getattr(trainer, "metric_prefix", None) or metric_prefix(config)
     start_key = _key_record(key)
     ckpt = None if checkpoint_dir is None else checkpoint_path(checkpoint_dir)
+    if mesh is None:
+        mesh = current_mesh()
+    if mesh is None and needs_mesh():
+        mesh = world_mesh()
+    if isinstance(trainer, MeshTrainer):
+        runner = trainer
+    else:
+        runner = None if mesh is None else MeshTrainer(trainer, world_mesh(mesh), key)
+    main = is_main_process()
 
     if resume and ckpt.exists():
         restored = load_checkpoint(ckpt, jax.eval_shape(trainer.init, key), config=config)
@@ -97,16 +121,22 @@ def run_training(
             )
         resumed = True
     else:
-        state, done, resumed = jax.jit(trainer.init)(key), 0, False
+        init = jax.jit(trainer.init) if runner is None else runner.init
+        state, done, resumed = init(key), 0, False
+    if runner is not None:
+        agree_on_step(done)  # before any program runs on the mesh from the restored state
+        if resumed:
+            state = runner.place(state)
     last_saved = done if resumed else None
-    update = jax.jit(trainer.update)
+    update = jax.jit(trainer.update) if runner is None else runner.update
 
-    sinks: list[Any] = [ProgressSink(total, initial=done, disable=not progress, desc=prefix)]
-    if log_dir is not None:
+    sinks: list[Any] = [ProgressSink(total, initial=done, disable=not (progress and main),
+                                     desc=prefix)]
+    if log_dir is not None and main:
         log_dir = Path(log_dir)
         sinks.append(CsvSink(log_dir / METRICS_CSV, resume_after=done if resumed else None))
         purge = (
-            int(np.asarray(state.env_steps)) if resumed and hasattr(state, "env_steps") else None
+            int(np.max(state.env_steps)) if resumed and hasattr(state, "env_steps") else None
         )
         step_column = "env_steps" if hasattr(state, "env_steps") else "update"
         sinks.append(TensorBoardSink(log_dir, step_column=step_column, purge_step=purge))
@@ -146,17 +176,21 @@ def run_training(
             )
             state, done, chunks_run = new_state, done + chunk, chunks_run + 1
             if ckpt is not None and (chunks_run % checkpoint_every == 0 or done == total):
-                save_checkpoint(
-                    ckpt,
-                    state,
-                    step=done,
-                    config=config,
-                    meta={"start_key": start_key, "algorithm": prefix},
-                )
+                host = state if runner is None else runner.gather(state)  # all processes
+                if main:
+                    save_checkpoint(
+                        ckpt,
+                        host,
+                        step=done,
+                        config=config,
+                        meta={"start_key": start_key, "algorithm": prefix},
+                    )
                 last_saved = done
     finally:
         for sink in sinks:
             sink.close()
+    if runner is not None:
+        state = runner.gather(state)
     return state, _concatenate(history)
 
 

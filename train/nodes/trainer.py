@@ -21,7 +21,7 @@ import os
 from collections.abc import Mapping
 from collections.abc import Sequence as SequenceT
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -106,6 +106,7 @@ class TreeLearningSetup:
 class TreeTrainerState:
     """Everything a tree run needs to continue exactly (checkpoint this)."""
 
+    world_fields: ClassVar[tuple[str, ...]] = ("carry",)  # leaves leading with the worlds
     nodes: dict[str, NodeState]
     carry: RolloutCarry
     pool: Pool
@@ -286,12 +287,15 @@ def train_tree(
     resume: bool = False,
     checkpoint_every: int = 1,
     stop_after: int | None = None,
+    devices: Any = None,
 ) -> TreeTrainResult:
     """Train every non-frozen learning node of `setup` for `total_steps` world ticks (default
     the config's), with a progress bar, metrics (CSV/TensorBoard under `log_dir`), atomic
     checkpoints under `checkpoint_dir` (`resume=True` continues one exactly) and a NaN guard.
     `stop_after` stops after that many updates (a multiple of `updates_per_call`) of the run,
-    which a later call with `resume=True` finishes as if it had never stopped."""
+    which a later call with `resume=True` finishes as if it had never stopped. `devices` (a
+    count, devices or a mesh, see `train.io.distributed.world_mesh`) splits the worlds over
+    that many devices; in a multi-process run all processes' devices are used by default."""
     if total_steps is not None:
         setup = dataclasses.replace(setup, config=setup.config.replace(total_steps=total_steps))
     trainer = make_tree_trainer(setup)
@@ -300,7 +304,7 @@ def train_tree(
         raise ValueError(f"train_tree: stop_after={stop_after} must be in [1, "
                          f"{trainer.num_updates}] (the run's updates)")
     state, history = run_training(trainer, key, updates, checkpoint_dir, log_dir,
-                                  progress, resume, checkpoint_every)
+                                  progress, resume, checkpoint_every, mesh=devices)
     return TreeTrainResult(state.params, state, history, trainer)
 
 

@@ -18,6 +18,13 @@ after each tick (`train.nodes.evaluate`), and writes the results folder:
   (Figures 17-19);
 - `checkpoints/<configuration>.jbt` (each learned node's parameters) and `logs/<configuration>/`
   (training metrics as CSV and TensorBoard).
+
+With `seeds=N` every learned row trains N seeds at once (`train.nodes.seeds`: seed `seed + i`
+is the run `seed=seed + i` alone would train), evaluated on the same missions (the first seed's
+evaluation key); rows report the mean over seeds with a 95% interval (`train.thesis.stats`), and
+table.json/table.md end with the thesis's conclusions judged on them
+(`train.thesis.conclusions`). Seed i's policy is `checkpoints/<configuration>.seed<i>.jbt`
+(seed 0 keeps the one-seed name); the metrics CSV has every seed's columns.
 """
 
 from __future__ import annotations
@@ -41,13 +48,20 @@ from train.envs.worlds import SimWorlds
 from train.io.checkpoint import read_checkpoint_info, save_params
 from train.nodes.evaluate import EvalResult, evaluate_tree
 from train.nodes.learners import NodeLearner
+from train.nodes.seeds import (
+    evaluate_seeds,
+    pool_evaluations,
+    seed_keys,
+    seed_path,
+    split_keys,
+    train_seeds,
+)
 from train.nodes.trainer import (
     TreeLearningSetup,
     TreeTrainer,
     load_node_params,
     make_tree_trainer,
     node_meta,
-    train_tree,
 )
 from train.thesis import report
 from train.thesis.arenas import EXP1_OVERRIDES, exp1_worlds
@@ -307,20 +321,24 @@ def learning_setup(config: Configuration, budget: str | Budget,
 
 @dataclass
 class ConfigurationResult:
-    """One configuration's outcome: evaluation, training steps and time, curve, parameters."""
+    """One configuration's outcome: evaluation, training steps and time, curve, parameters.
+    `evaluation` pools the `seeds` seeds' missions (seed-major); `params` is the first seed's
+    (what a one-seed run returns), `all_params` every seed's with a leading seed axis."""
 
     config: Configuration
     evaluation: EvalResult
     training_steps: int = 0
     train_seconds: float = 0.0
-    curve: dict[str, list[float]] = field(default_factory=dict)
+    curve: dict[str, Any] = field(default_factory=dict)
     params: Any = None
     trainer: TreeTrainer | None = None
+    seeds: int = 1
+    all_params: Any = None
 
     def row(self) -> dict[str, Any]:
         """The table.json row."""
         return report.fight_row(self.config, self.evaluation, self.training_steps,
-                                self.train_seconds)
+                                self.train_seconds, self.seeds)
 
 
 def evaluate_fixed(config: Configuration, worlds: SimWorlds, n_episodes: int, key: jax.Array
@@ -344,29 +362,44 @@ def mission_curve(history: Mapping[str, np.ndarray]) -> dict[str, list[float]]:
     return {"env_steps": steps[ok].tolist(), "mission_return": ret[ok].tolist()}
 
 
+def seeds_curve(histories: SequenceT[Mapping[str, np.ndarray]]) -> dict[str, Any]:
+    """`mission_curve` of each seed's history, merged (`report.merge_curves`)."""
+    return report.merge_curves([mission_curve(h) for h in histories])
+
+
+def as_seed_keys(key: jax.Array) -> jax.Array:
+    """A row's key as stacked seed keys: one key becomes a seed axis of 1."""
+    return key[None] if key.ndim == 0 else key
+
+
 def train_configuration(config: Configuration, budget: str | Budget, key: jax.Array,
                         worlds: SimWorlds | None = None, out_dir: str | Path | None = None,
                         progress: bool = True) -> ConfigurationResult:
     """Train one learned configuration and evaluate it as `budget.eval_mode` says (its
-    eval_episodes missions)."""
+    eval_episodes missions). `key` is one key or stacked seed keys (`train.nodes.seeds`):
+    the seeds train together and are evaluated on the first seed's missions."""
     budget = budget_of(budget)
     worlds = worlds or exp1_worlds()
     setup = learning_setup(config, budget, worlds)
-    k_train, k_eval = jax.random.split(key)
+    keys = split_keys(as_seed_keys(key), 2)
+    k_train, k_eval = keys[:, 0], keys[0, 1]
     log_dir = None if out_dir is None else Path(out_dir) / "logs" / config.slug
     start = time.perf_counter()
-    result = train_tree(setup, k_train, log_dir=log_dir, progress=progress)
+    result = train_seeds(setup, k_train, log_dir=log_dir, progress=progress)
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
-    evaluation = evaluate_policy(result.trainer, result.params, budget.eval_episodes, k_eval,
-                                 budget.eval_mode)
+    evaluations = evaluate_policies(result.trainer, result.params, budget.eval_episodes,
+                                    k_eval, budget.eval_mode)
     if out_dir is not None:
         ckpt = Path(out_dir) / "checkpoints"
         ckpt.mkdir(parents=True, exist_ok=True)
-        save_policy(ckpt / f"{config.slug}.jbt", config, result.trainer,
-                    result.params[FIGHT_NODE], worlds)
-    return ConfigurationResult(config, evaluation, int(result.state.env_steps), seconds,
-                               mission_curve(result.history), result.params, result.trainer)
+        for i in range(result.seeds):
+            save_policy(seed_path(ckpt / f"{config.slug}.jbt", i), config, result.trainer,
+                        result.seed_params(i)[FIGHT_NODE], worlds)
+    return ConfigurationResult(config, pool_evaluations(evaluations),
+                               int(result.state.env_steps[0]), seconds,
+                               seeds_curve(result.histories), result.seed_params(0),
+                               result.trainer, result.seeds, result.params)
 
 
 def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "predict",
@@ -412,6 +445,15 @@ def evaluate_policy(trainer: TreeTrainer, params: Mapping[str, Any], n_episodes:
                          trainer.setup.env, fight_reward, n_episodes, key)
 
 
+def evaluate_policies(trainer: TreeTrainer, params: Mapping[str, Any], n_episodes: int,
+                      key: jax.Array, mode: str = "predict",
+                      temperature: float = EXP1_TEMPERATURE) -> list[EvalResult]:
+    """`evaluate_policy` of every seed's parameters (`params` with a leading seed axis) on the
+    same missions (`train.nodes.seeds.evaluate_seeds`); one result per seed."""
+    tick = jax.vmap(lambda p: evaluation_params(trainer, p, mode, temperature))(params)
+    return evaluate_seeds(trainer.tree, tick, trainer.setup.env, fight_reward, n_episodes, key)
+
+
 def save_policy(path: str | Path, config: Configuration, trainer: TreeTrainer, params: Any,
                 worlds: SimWorlds) -> Path:
     """Save the Fight node's parameters with its spaces, network, configuration name and the
@@ -455,13 +497,16 @@ def run_configurations(configs: SequenceT[Configuration], budget: str | Budget, 
                        progress: bool = True,
                        on_result: Callable[[ConfigurationResult], None] | None = None,
                        finished: SequenceT[Any] = ()) -> list[Any]:
-    """Train (where learned) and evaluate each configuration, one key each; the first
-    `len(finished)` are taken from `finished` (a resumed run), their keys still drawn."""
+    """Train (where learned) and evaluate each configuration, one key each (`key`: one key,
+    or stacked seed keys whose seeds each learned row trains together); the first
+    `len(finished)` are taken from `finished` (a resumed run), their keys still drawn. Manual
+    and Random are evaluated once, on the first seed's key."""
     budget = budget_of(budget)
     worlds = worlds or exp1_worlds()
     results = []
-    for i, (config, k) in enumerate(zip(configs, jax.random.split(key, len(configs)),
-                                        strict=True)):
+    row_keys = split_keys(as_seed_keys(key), len(configs))
+    for i, config in enumerate(configs):
+        k = row_keys[:, i]
         if i < len(finished):
             results.append(finished[i])
             continue
@@ -469,20 +514,30 @@ def run_configurations(configs: SequenceT[Configuration], budget: str | Budget, 
             r = train_configuration(config, budget, k, worlds, out_dir, progress)
         else:
             r = ConfigurationResult(config, evaluate_fixed(config, worlds, budget.eval_episodes,
-                                                           k))
+                                                           k[0]))
         results.append(r)
         if on_result is not None:
             on_result(r)
     return results
 
 
+def experiment_keys(seed: int, seeds: int = 1) -> jax.Array:
+    """The stacked keys of seeds `seed` .. `seed + seeds - 1` (`train.nodes.seeds.seed_keys`);
+    refuses fewer than one seed."""
+    if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
+        raise ExperimentError(f"seeds must be a whole number >= 1, got {seeds!r}")
+    return seed_keys(range(int(seed), int(seed) + int(seeds)))
+
+
 def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = "full",
                    configs: SequenceT[str] | None = None, seed: int = 0,
                    overrides: Mapping[str, Any] | None = None, progress: bool = True,
-                   command: str | None = None, resume: bool = False) -> list[dict[str, Any]]:
+                   command: str | None = None, resume: bool = False, seeds: int = 1
+                   ) -> list[dict[str, Any]]:
     """Run an experiment (all its configurations, or the named ones) and write its results
     folder (see the module docstring) after every row. Returns the table rows. `resume`
-    continues a cut run in the same folder from its first unfinished row."""
+    continues a cut run in the same folder from its first unfinished row. `seeds` learned
+    seeds per row: `seed`, `seed + 1`, ... trained together."""
     chosen = (experiment_configurations(experiment) if configs is None
               else tuple(configuration(n, experiment) for n in configs))
     budget = budget_of(budget)
@@ -491,7 +546,7 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
     out.mkdir(parents=True, exist_ok=True)
     meta = {"experiment": experiment, "scenario": "skeleton_arena",
             "overrides": dict(EXP1_OVERRIDES if overrides is None else overrides),
-            "budget": budget.__dict__, "seed": seed, "command": command}
+            "budget": budget.__dict__, "seed": seed, "seeds": seeds, "command": command}
 
     finished = report.resumed(out, meta, [c.name for c in chosen], resume)
     done: list[Any] = list(finished)
@@ -504,8 +559,8 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
               f"{s['health']['mean']:5.1f}  steps {s['steps']['mean']:6.1f}  "
               f"({r.training_steps} training ticks, {r.train_seconds:.0f} s)", flush=True)
 
-    results = run_configurations(chosen, budget, jax.random.key(seed), worlds, out, progress,
-                                 record, finished)
+    results = run_configurations(chosen, budget, experiment_keys(seed, seeds), worlds, out,
+                                 progress, record, finished)
     return [r.row() for r in results]
 
 
@@ -513,9 +568,11 @@ __all__ = [
     "DQN_REPLAY_RATIO", "DQN_REWARD_SCALE", "DQN_SETTINGS", "EXP1", "EXP1_TEMPERATURE",
     "EXPERIMENTS", "FAST_DQN_REWARD_SCALE", "FIGHT_NODE", "KINDS", "PREDICT_TEMPERATURE",
     "THESIS_MEAN_REWARD", "Configuration", "ConfigurationResult", "configuration",
-    "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed", "evaluate_policy",
-    "evaluation_params", "experiment_configurations", "figure13", "learning_setup",
+    "as_seed_keys", "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed",
+    "evaluate_policies", "evaluate_policy", "evaluation_params", "experiment_configurations",
+    "experiment_keys", "figure13", "learning_setup",
     "learning_tree", "load_policy", "manual_tree", "mission_curve", "ppo_algorithm",
     "replay_gradient_steps",
-    "run_configurations", "run_experiment", "save_policy", "train_configuration",
+    "run_configurations", "run_experiment", "save_policy", "seeds_curve",
+    "train_configuration",
 ]

@@ -20,7 +20,9 @@ writes no command (as in Figure 24: the branch is a condition then), so a motion
 The rows: Figure 22's node trained (DQN) and with continuous turning (Figure 24, DQN+turn);
 Experiment 1's "DQN 8 move stop" policy loaded unchanged into both (DQN+reuse, DQN+reuse+turn;
 trained here with Experiment 1's machinery when no checkpoint is given); Manual (Figure 21);
-Random. The results folder is Experiment 1's (`train.thesis.report`).
+Random. The results folder is Experiment 1's (`train.thesis.report`). With `seeds=N` the trained
+rows and the reused source train N seeds together (`train.nodes.seeds`), and seed i of a reuse
+row runs seed i's source policy (a `checkpoint` given is one policy: its rows have one seed).
 """
 
 from __future__ import annotations
@@ -31,12 +33,11 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-import jax
-
 from jaxbt import Fallback, LearningControl, Node
 from jaxbt import Sequence as SequenceNode
 from sims import commands
 from train.nodes.policies import import_policy
+from train.nodes.seeds import seed_path, split_keys, stack_seeds
 from train.nodes.trainer import make_tree_trainer
 from train.thesis import exp1, report, rows
 from train.thesis.arenas import EXP1_OVERRIDES, exp1_worlds, exp2_worlds
@@ -139,10 +140,12 @@ def configurations(names: Sequence[str] | None = None) -> tuple[rows.TreeConfigu
 
 def reuse_checkpoint(out: Path, budget: Budget, key, progress: bool) -> Path:
     """Train Experiment 1's "DQN 8 move stop" with its own runner (its arena) into
-    `out/exp1_source/` (unless there already) and return the policy file."""
+    `out/exp1_source/` (unless there already) and return the policy file (seed 0's; `key`
+    may be stacked seed keys, seed i's file is `train.nodes.seeds.seed_path(path, i)`)."""
     source = exp1.configuration(REUSE_SOURCE)
     path = reuse_path(out)
-    if path.exists():  # an earlier run of this folder trained it already
+    seeds = exp1.as_seed_keys(key).shape[0]
+    if all(seed_path(path, i).exists() for i in range(seeds)):  # an earlier run trained them
         return path
     exp1.train_configuration(source, budget, key, exp1_worlds(), out / "exp1_source", progress)
     return path
@@ -157,26 +160,29 @@ def run_exp2(out_dir: str | Path, budget: str | Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0,
              checkpoint: str | Path | None = None, progress: bool = True,
              command: str | None = None, training: rows.NodeTraining = rows.NodeTraining(),
-             resume: bool = False) -> list[dict[str, Any]]:
+             resume: bool = False, seeds: int = 1) -> list[dict[str, Any]]:
     """Run Experiment 2 and write its results folder after every row; returns the table rows.
     The reused policy (trained by Experiment 1's runner unless `checkpoint` is given) keeps
     Experiment 1's settings; the nodes trained here use `training`. `resume` continues a cut
-    run in the same folder from its first unfinished row."""
+    run in the same folder from its first unfinished row. `seeds`: seeds per trained row
+    (`seed`, `seed + 1`, ... trained together)."""
     budget = budget_of(budget)
     chosen = configurations(configs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     worlds = exp2_worlds()
-    k_source, k_rows = jax.random.split(jax.random.key(seed))
-    reusing = any(c.kind == "reuse" for c in chosen)
+    keys = split_keys(exp1.experiment_keys(seed, seeds), 2)
+    k_source, k_rows = keys[:, 0], keys[:, 1]
+    reusing, given = any(c.kind == "reuse" for c in chosen), checkpoint is not None
     source = checkpoint if checkpoint is not None or not reusing else reuse_path(out)
-    meta = exp2_meta(budget, seed, source, command, training)
+    meta = exp2_meta(budget, seed, source, command, training, seeds)
     finished = report.resumed(out, meta, [c.name for c in chosen], resume)
     if checkpoint is None and any(c.kind == "reuse" for c in chosen[len(finished):]):
         checkpoint = reuse_checkpoint(out, budget, k_source, progress)
     log, results = rows.printer(progress), list(finished)
-    for i, (config, k) in enumerate(zip(chosen, jax.random.split(k_rows, len(chosen)),
-                                        strict=True)):
+    row_keys = split_keys(k_rows, len(chosen))
+    for i, config in enumerate(chosen):
+        k = row_keys[:, i]
         if i < len(finished):
             continue
         if config.kind == "dqn":
@@ -185,13 +191,17 @@ def run_exp2(out_dir: str | Path, budget: str | Budget = "full",
         elif config.kind == "reuse":
             trainer = make_tree_trainer(rows.setup(config.build(), worlds, (CONTROL_NODE,),
                                                    budget))
-            params = {CONTROL_NODE: import_policy(checkpoint, trainer, CONTROL_NODE)}
-            ev, _ = rows.evaluate(trainer, params, worlds, budget.eval_episodes, k, False,
-                                  budget.eval_mode)
-            r = rows.TreeResult(config, ev, params=params,
+            files = ([Path(checkpoint)] if given else
+                     [seed_path(checkpoint, s) for s in range(seeds)])
+            per_seed = [{CONTROL_NODE: import_policy(f, trainer, CONTROL_NODE)} for f in files]
+            stacked = stack_seeds(per_seed)
+            ev, _ = rows.evaluate_all(trainer, stacked, worlds, budget.eval_episodes, k[0],
+                                      False, budget.eval_mode)
+            r = rows.TreeResult(config, ev, params=per_seed[0], seeds=len(files),
+                                all_params=stacked,
                                 note=f"policy of Experiment 1's {REUSE_SOURCE!r}, not retrained")
         else:
-            r = rows.fixed_row(config, worlds, budget.eval_episodes, k, typed=False)
+            r = rows.fixed_row(config, worlds, budget.eval_episodes, k[0], typed=False)
         log(r)
         results.append(r)
         report.write_results(out, results, meta)  # after every row: a cut run keeps its rows
@@ -199,11 +209,11 @@ def run_exp2(out_dir: str | Path, budget: str | Budget = "full",
 
 
 def exp2_meta(budget: Budget, seed: int, checkpoint: Any, command: str | None,
-              training: rows.NodeTraining = rows.NodeTraining()) -> dict:
+              training: rows.NodeTraining = rows.NodeTraining(), seeds: int = 1) -> dict:
     """table.json's header for Experiment 2."""
     return {"experiment": "exp2", "scenario": "obstacle_arena",
             "overrides": dict(EXP1_OVERRIDES), "budget": budget.__dict__,
-            "node_training": asdict(training), "seed": seed,
+            "node_training": asdict(training), "seed": seed, "seeds": seeds,
             "reused_checkpoint": None if checkpoint is None else str(checkpoint),
             "command": command}
 

@@ -22,6 +22,10 @@ type.
 
 The results folder is Experiment 1's (`train.thesis.report`), plus `per_type.md`,
 `per_type.json` and `box_by_type_<metric>.png` (Figures 33-35).
+
+With `seeds=N` the trained rows train N seeds together (`train.nodes.seeds`); Combined is
+assembled per seed from that seed's rows, its creeper node trained seed by seed (the picks, and
+so the tree, may differ between seeds).
 """
 
 from __future__ import annotations
@@ -41,11 +45,12 @@ from jaxbt import Fallback, Node
 from jaxbt import Sequence as SequenceNode
 from train.envs.typed import inverse_length_weights
 from train.nodes.policies import copy_subtree, import_policy, retrain_node
+from train.nodes.seeds import pool_evaluations, seed_path, split_keys, stack_seeds
 from train.nodes.trainer import make_tree_trainer
 from train.thesis import report, rows
 from train.thesis.arenas import EXP1_OVERRIDES, exp3_worlds
 from train.thesis.budgets import Budget, ExperimentError, budget_of
-from train.thesis.exp1 import mission_curve
+from train.thesis.exp1 import experiment_keys, mission_curve
 from train.thesis.exp2 import CONTROL_NODE, control_node, control_tree, manual_tree2
 from train.thesis.leaves import (
     ENEMY_TYPES,
@@ -220,12 +225,13 @@ def combined_tree(picks: Mapping[str, PolicyPick]):
 def combined_row(config: rows.TreeConfiguration, done: Sequence[rows.TreeResult],
                  budget: Budget, key, out: Path | None, progress: bool,
                  training: rows.NodeTraining = rows.NodeTraining(),
-                 world_overrides: Mapping[str, Any] | None = None) -> rows.TreeResult:
+                 world_overrides: Mapping[str, Any] | None = None, seed: int = 0
+                 ) -> rows.TreeResult:
     """Combined: per enemy type the best policy of `done` by that type's mean health (then
     reward), frozen; for the creeper, first a policy trained alone on creeper missions, kept
     when its selection evaluation (its own key, creeper missions) beats the others' creeper
     policies. The assembled tree is evaluated on a third key (`world_overrides` go to
-    `exp3_worlds`)."""
+    `exp3_worlds`). `done` holds one seed's rows; `seed` names its files."""
     picks = {e: best_policy(done, e) for e in ("skeleton", "zombie")}
     creeper = node_for_type(3, "creeper")
     extra = dict(world_overrides or {})
@@ -236,7 +242,8 @@ def combined_row(config: rows.TreeConfiguration, done: Sequence[rows.TreeResult]
     k_train, k_select, k_eval = jax.random.split(key, 3)
     start = time.perf_counter()
     result = retrain_node(setup, creeper, frozen, k_train, progress=progress,
-                          log_dir=None if out is None else out / "logs" / config.slug)
+                          log_dir=None if out is None else seed_path(out / "logs" / config.slug,
+                                                                     seed))
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
     sel, _ = rows.evaluate(result.trainer, result.params, creeper_worlds,
@@ -251,7 +258,7 @@ def combined_row(config: rows.TreeConfiguration, done: Sequence[rows.TreeResult]
     params = {node_for_type(3, e): p.params for e, p in picks.items()}
     ev, types = rows.evaluate(trainer, params, worlds, budget.eval_episodes, k_eval, True,
                               budget.eval_mode)
-    rows.save_policies(out, config, trainer, params)
+    rows.save_policies(out, config, trainer, params, seed)
     note = "; ".join(f"{e}: {p.describe()}" for e, p in picks.items() if e != "creeper")
     note += ("; creeper: " + ("newly trained alone (others frozen, creeper missions only), "
                               f"selection health {new.health:.2f}" if picks["creeper"] is new
@@ -262,19 +269,38 @@ def combined_row(config: rows.TreeConfiguration, done: Sequence[rows.TreeResult]
                            mission_curve(result.history), params, types, note)
 
 
+def combined_seeds(config: rows.TreeConfiguration, done: Sequence[rows.TreeResult],
+                   budget: Budget, keys, out: Path | None, progress: bool,
+                   training: rows.NodeTraining = rows.NodeTraining()) -> rows.TreeResult:
+    """`combined_row` for each seed of `keys` (stacked) from that seed's rows of `done`, as
+    one row over the seeds (its parameters are per seed only: the trees may differ)."""
+    seeds = int(keys.shape[0])
+    parts = [combined_row(config, [r.seed(s) for r in done], budget, keys[s], out, progress,
+                          training, seed=s) for s in range(seeds)]
+    if seeds == 1:
+        return parts[0]
+    return rows.TreeResult(
+        config, pool_evaluations([p.evaluation for p in parts]), parts[0].training_steps,
+        sum(p.train_seconds for p in parts), report.merge_curves([p.curve for p in parts]),
+        parts[0].params, np.concatenate([p.types for p in parts]),
+        " | ".join(f"seed {s}: {p.note}" for s, p in enumerate(parts)), seeds=seeds)
+
+
 def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
              configs: Sequence[str] | None = None, seed: int = 0, progress: bool = True,
              command: str | None = None, steps_factor: int = 3,
              sampling: str = "inverse length", training: rows.NodeTraining = rows.NodeTraining(),
-             resume: bool = False) -> list[dict[str, Any]]:
+             resume: bool = False, seeds: int = 1) -> list[dict[str, Any]]:
     """Run Experiment 3 and write its results folder; returns the table rows. Each trained
     configuration gets `steps_factor` x the budget's ticks (the thesis: 75 000 = 3 x 25 000);
-    `sampling` is "inverse length" (see the module docstring) or "rotation" (uniform types)."""
+    `sampling` is "inverse length" (see the module docstring) or "rotation" (uniform types).
+    `seeds`: seeds per trained row (`seed`, `seed + 1`, ... trained together)."""
     budget = budget_of(budget)
     chosen = configurations(configs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    k_weights, k_rows = jax.random.split(jax.random.key(seed))
+    keys = split_keys(experiment_keys(seed, seeds), 2)
+    k_weights, k_rows = keys[0, 0], keys[:, 1]
     if sampling == "inverse length":
         weights, lengths = mission_weights(budget.eval_episodes, k_weights)
     elif sampling == "rotation":
@@ -284,17 +310,19 @@ def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
                               f"{sampling!r}")
     worlds = exp3_worlds(weights)
     long_budget = replace(budget, total_steps=budget.total_steps * steps_factor)
-    meta = exp3_meta(budget, seed, command, steps_factor, sampling, weights, lengths, training)
+    meta = exp3_meta(budget, seed, command, steps_factor, sampling, weights, lengths, training,
+                     seeds)
     finished = report.resumed(out, meta, [c.name for c in chosen], resume)
     log = rows.printer(progress)
     results = [_restored(r, c, out, worlds, long_budget, training)
                for r, c in zip(finished, chosen, strict=False)]
-    for i, (config, k) in enumerate(zip(chosen, jax.random.split(k_rows, len(chosen)),
-                                        strict=True)):
+    row_keys = split_keys(k_rows, len(chosen))
+    for i, config in enumerate(chosen):
+        k = row_keys[:, i]
         if i < len(finished):
             continue
         if config.kind == "combined":
-            r = combined_row(config, results, budget, k, out, progress, training)
+            r = combined_seeds(config, results, budget, k, out, progress, training)
         else:
             r, _ = rows.train_row(config, worlds, long_budget, k, out, progress, typed=True,
                                   training=training)
@@ -311,20 +339,21 @@ def _restored(stored: report.StoredResult, config: rows.TreeConfiguration, out: 
     """A row a cut run finished, as a `TreeResult` again: its missions from the results folder
     and, for a trained row, its policies from `out/checkpoints` (what Combined picks from)."""
     row = stored.row()
-    params = None
+    params, stacked = None, None
     if config.kind == "dqn":
         trainer = make_tree_trainer(rows.setup(config.build(), worlds, config.nodes, budget,
                                                training))
-        params = {node: import_policy(rows.policy_path(out, config, node), trainer, node)
-                  for node in config.nodes}
+        per_seed = [{node: import_policy(rows.policy_path(out, config, node, s), trainer, node)
+                     for node in config.nodes} for s in range(stored.seeds)]
+        params, stacked = per_seed[0], stack_seeds(per_seed)
     return rows.TreeResult(config, stored.evaluation, row.get("training_steps", 0),
                            row.get("train_seconds", 0.0), stored.curve, params, stored.types,
-                           row.get("note", ""))
+                           row.get("note", ""), stored.seeds, stacked)
 
 
 def exp3_meta(budget: Budget, seed: int, command: str | None, steps_factor: int,
               sampling: str, weights: Sequence[float], lengths: Sequence[float] | None,
-              training: rows.NodeTraining = rows.NodeTraining()) -> dict:
+              training: rows.NodeTraining = rows.NodeTraining(), seeds: int = 1) -> dict:
     """table.json's header for Experiment 3."""
     return {"experiment": "exp3", "scenario": "mob_rotation",
             "overrides": dict(EXP1_OVERRIDES), "budget": budget.__dict__,
@@ -333,7 +362,7 @@ def exp3_meta(budget: Budget, seed: int, command: str | None, steps_factor: int,
             "type_weights": dict(zip(ENEMY_TYPES, weights, strict=True)),
             "manual_mission_length": None if lengths is None
             else dict(zip(ENEMY_TYPES, lengths, strict=True)),
-            "seed": seed, "command": command}
+            "seed": seed, "seeds": seeds, "command": command}
 
 
 def per_type_markdown(results: Sequence[rows.TreeResult]) -> str:
@@ -394,7 +423,8 @@ def claims_markdown(table: Sequence[Mapping[str, Any]]) -> str:
 
 __all__ = [
     "EXP3", "THESIS_TABLE5", "TYPE_GROUPS", "PolicyPick", "best_policy", "claims_markdown",
-    "combined_row", "combined_tree", "configurations", "exp3_meta", "mission_weights",
+    "combined_row", "combined_seeds", "combined_tree", "configurations", "exp3_meta",
+    "mission_weights",
     "node_for_type", "per_type_markdown", "pick_policy", "run_exp3", "type_candidates",
     "type_node_name", "type_node_names", "type_tree", "write_per_type",
 ]

@@ -15,6 +15,8 @@ import numpy as np
 
 from train.io.plots import new_figure, plot_learning_curve, save_figure
 from train.nodes.evaluate import EvalResult
+from train.thesis import stats
+from train.thesis.conclusions import conclusions_markdown, judge
 
 METRICS = ("reward", "health", "steps")
 _TITLES = {"reward": "Reward", "health": "Health remaining", "steps": "Step count"}
@@ -39,6 +41,30 @@ def table_markdown(rows: Sequence[Mapping[str, Any]], title: str | None = None) 
         cells.append(f"{int(r.get('training_steps', 0)):,}" if r.get("training_steps") else "-")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def seeds_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Per configuration: seeds, the mean over seeds of the mission means of reward and health
+    with their 95% intervals (`train.thesis.stats`), missions won, and each seed's mean reward."""
+    with_iv = [r for r in rows if "interval" in r]
+    if not with_iv:
+        return ""
+    lines = ["", f"**Over seeds** ({stats.METHOD}, {int(stats.LEVEL * 100)}% intervals)", "",
+             "| Configuration | Seeds | Reward mean [95% CI] | Health mean [95% CI] | "
+             "Missions won | Reward per seed |", "|---|---|---|---|---|---|"]
+    for r in with_iv:
+        iv = r["interval"]
+        missions = iv["reward"]["seeds"] * iv["reward"]["missions"]
+        cells = [str(r["configuration"]), str(r["seeds"]),
+                 _interval_text(iv["reward"]), _interval_text(iv["health"]),
+                 f"{sum(r['per_seed']['won'])} / {missions}",
+                 ", ".join(f"{x:.1f}" for x in r["per_seed"]["reward"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _interval_text(iv: Mapping[str, float]) -> str:
+    return f"{iv['mean']:.2f} [{iv['low']:.2f}, {iv['high']:.2f}]"
 
 
 def ordering_markdown(rows: Sequence[Mapping[str, Any]],
@@ -66,7 +92,8 @@ def ordering_markdown(rows: Sequence[Mapping[str, Any]],
 
 def plot_curves(results: Sequence[Any], path: Path, window: int = 20) -> Path | None:
     """Figure 16: mission return during training against world ticks, one line per learned
-    configuration (DQN and PPO in two panels)."""
+    configuration (DQN and PPO in two panels); a row of several seeds is their mean with the
+    band from the lowest to the highest seed."""
     learned = [r for r in results if r.curve.get("env_steps")]
     if not learned:
         return None
@@ -77,15 +104,41 @@ def plot_curves(results: Sequence[Any], path: Path, window: int = 20) -> Path | 
         for r in learned:
             if r.config.kind != kind:
                 continue
-            plot_learning_curve(np.asarray(r.curve["env_steps"]),
-                                np.asarray(r.curve["mission_return"]), ax=panel,
-                                label=r.config.name, window=window)
+            plot_learning_curve(np.asarray(r.curve["env_steps"]), curve_returns(r.curve),
+                                ax=panel, label=r.config.name, window=window)
         panel.set_title(f"{kind.upper()} nodes: mission return while training")
         panel.set_xlabel("world ticks (all worlds)")
         if panel.get_legend_handles_labels()[0]:
             panel.legend(fontsize=7)
     axes[0].set_ylabel("mean mission return (Table 2 reward)")
     return save_figure(figure, path)
+
+
+def curve_returns(curve: Mapping[str, Any]) -> np.ndarray:
+    """A curve's returns: (T,) for one seed, (seeds, T) (NaN where a seed has no point) for a
+    curve of `merge_curves`."""
+    if "per_seed" in curve:
+        return np.array([[np.nan if x is None else x for x in seed] for seed in curve["per_seed"]],
+                        np.float64)
+    return np.asarray(curve["mission_return"], np.float64)
+
+
+def merge_curves(curves: Sequence[Mapping[str, Sequence[float]]]) -> dict[str, Any]:
+    """Seeds' curves ({"env_steps", "mission_return"}, each seed's own points) as one: the
+    union of their steps, the mean over seeds that have a point there, and "per_seed" (None
+    where a seed has none). One curve comes back as it is."""
+    curves = [c for c in curves if c.get("env_steps")]
+    if len(curves) <= 1:
+        return dict(curves[0]) if curves else {}
+    steps = sorted({float(x) for c in curves for x in c["env_steps"]})
+    index = {x: i for i, x in enumerate(steps)}
+    grid = np.full((len(curves), len(steps)), np.nan)
+    for row, c in zip(grid, curves, strict=True):
+        for x, y in zip(c["env_steps"], c["mission_return"], strict=True):
+            row[index[float(x)]] = y
+    mean = np.nanmean(grid, axis=0)
+    return {"env_steps": steps, "mission_return": mean.tolist(),
+            "per_seed": [[None if np.isnan(y) else float(y) for y in row] for row in grid]}
 
 
 def plot_boxes(results: Sequence[Any], metric: str, path: Path) -> Path:
@@ -106,9 +159,11 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = [r.row() for r in results]
+    conclusions = judge(str(meta.get("experiment")), rows)
     paths = {"table.json": out / "table.json", "table.md": out / "table.md",
              "episodes.json": out / "episodes.json"}
-    paths["table.json"].write_text(json.dumps({**meta, "rows": rows}, indent=2) + "\n")
+    paths["table.json"].write_text(json.dumps({**meta, "rows": rows,
+                                               "conclusions": conclusions}, indent=2) + "\n")
     note = ""
     if meta.get("command"):
         note = f"Made by `{meta['command']}`.\n\n"
@@ -116,7 +171,8 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
     if overrides is not None:
         note += f"Scenario `{meta.get('scenario')}` with overrides `{dict(overrides)}`.\n\n"
     paths["table.md"].write_text(note + table_markdown(rows, f"{meta.get('experiment')}: "
-                                                             "evaluation over missions"))
+                                                             "evaluation over missions")
+                                 + seeds_markdown(rows) + conclusions_markdown(conclusions))
     episodes = {r.config.name: {m: np.asarray(getattr(r.evaluation, m)).tolist()
                                 for m in (*METRICS, "terminated")} for r in results}
     for r in results:
@@ -134,16 +190,40 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
 
 
 def fight_row(config: Any, evaluation: EvalResult, training_steps: int = 0,
-              train_seconds: float = 0.0) -> dict[str, Any]:
+              train_seconds: float = 0.0, seeds: int = 1) -> dict[str, Any]:
     """table.json's row of a fighting configuration (Experiments 1-3): its settings, the
-    evaluation's summary, training ticks and time, and missions won."""
+    evaluation's summary over all missions of all `seeds` (pooled seed-major), training ticks
+    and time, missions won, and per seed and with intervals (`train.thesis.stats`)."""
     manual = config.kind == "manual"
+    won = evaluation.terminated & (evaluation.health > 0)
     return {"configuration": config.name, "kind": config.kind,
             "observation": None if manual else config.observation,
             "actions": None if manual else config.actions,
             **evaluation.summary(), "training_steps": int(training_steps),
             "train_seconds": round(float(train_seconds), 1),
-            "kills": int(np.sum(evaluation.terminated & (evaluation.health > 0)))}
+            "kills": int(np.sum(won)),
+            **stats.row_statistics({m: getattr(evaluation, m) for m in METRICS}, won, seeds)}
+
+
+def results_markdown(command: str, folders: Mapping[str, Path]) -> str:
+    """docs/results.md: the command, then each experiment's table.md (its tables and
+    conclusions) from its results folder, and a count of the conclusions' verdicts."""
+    parts = ["# Results of every experiment, over seeds", "",
+             f"Made by `{command}`. Each experiment's folder holds its figures and per-mission "
+             "results; its `table.json` (committed under `results/<experiment>/`) holds the "
+             "rows, intervals and conclusions below.", ""]
+    for name, folder in folders.items():
+        table = Path(folder) / "table.md"
+        parts += [f"## {name}", ""]
+        parts.append(table.read_text() if table.exists() else f"({table} was not written)\n")
+        data = Path(folder) / "table.json"
+        if data.exists():
+            verdicts = [c["verdict"] for c in json.loads(data.read_text()).get("conclusions", [])]
+            if verdicts:
+                counts = ", ".join(f"{verdicts.count(v)} {v}" for v in
+                                   ("holds", "does not hold", "inconclusive"))
+                parts += ["", f"Conclusions of {name}: {counts}.", ""]
+    return "\n".join(parts).rstrip() + "\n"
 
 
 RESUME_IGNORES = ("command",)
@@ -161,6 +241,10 @@ class StoredResult:
     curve: dict[str, list[float]] = field(default_factory=dict)
     types: np.ndarray | None = None
     params: Any = None
+
+    @property
+    def seeds(self) -> int:
+        return int(self.stored_row.get("seeds", 1))
 
     def row(self) -> dict[str, Any]:
         return self.stored_row
@@ -216,6 +300,6 @@ def resumed(out: Path, meta: Mapping[str, Any], names: Sequence[str], resume: bo
     return done
 
 
-__all__ = ["METRICS", "RESUME_IGNORES", "StoredResult", "fight_row", "finished_rows",
-           "ordering_markdown",
-           "plot_boxes", "plot_curves", "resumed", "table_markdown", "write_results"]
+__all__ = ["METRICS", "RESUME_IGNORES", "StoredResult", "curve_returns", "fight_row",
+           "finished_rows", "merge_curves", "ordering_markdown", "plot_boxes", "plot_curves",
+           "results_markdown", "resumed", "seeds_markdown", "table_markdown", "write_results"]

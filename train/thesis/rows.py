@@ -19,10 +19,19 @@ from train.envs.typed import rotation_reset, rotation_types
 from train.nodes.evaluate import EvalResult, evaluate_tree
 from train.nodes.learners import NodeLearner
 from train.nodes.policies import export_policy
-from train.nodes.trainer import TreeLearningSetup, train_tree
+from train.nodes.seeds import (
+    evaluate_seeds,
+    pool_evaluations,
+    seed_path,
+    split_keys,
+    take_seed,
+    train_seeds,
+    unpool,
+)
+from train.nodes.trainer import TreeLearningSetup
 from train.thesis import report
 from train.thesis.budgets import Budget, ExperimentError
-from train.thesis.exp1 import dqn_algorithm, evaluation_params, mission_curve
+from train.thesis.exp1 import as_seed_keys, dqn_algorithm, evaluation_params, seeds_curve
 from train.thesis.leaves import ENEMY_TYPES, compile_fight_tree
 from train.thesis.rewards import fight_reward
 
@@ -77,16 +86,31 @@ def select(configs: Sequence[TreeConfiguration], experiment: str,
 @dataclass
 class TreeResult:
     """One configuration's outcome (duck-types `exp1.ConfigurationResult` for the report);
-    `types` gives each evaluation mission's enemy type (Experiment 3)."""
+    `types` gives each evaluation mission's enemy type (Experiment 3). `evaluation` and
+    `types` pool the `seeds` seeds' missions (seed-major); `params` is the first seed's,
+    `all_params` every seed's with a leading seed axis."""
 
     config: TreeConfiguration
     evaluation: EvalResult
     training_steps: int = 0
     train_seconds: float = 0.0
-    curve: dict[str, list[float]] = field(default_factory=dict)
+    curve: dict[str, Any] = field(default_factory=dict)
     params: Any = None
     types: np.ndarray | None = None
     note: str = ""
+    seeds: int = 1
+    all_params: Any = None
+
+    def seed(self, index: int) -> TreeResult:
+        """Seed `index` of this row alone (its missions, types and parameters)."""
+        if not 0 <= index < self.seeds:
+            raise ExperimentError(f"{self.config.name}: no seed {index} (it has {self.seeds})")
+        types = None if self.types is None else np.split(np.asarray(self.types),
+                                                         self.seeds)[index]
+        params = (self.params if self.all_params is None and index == 0 else
+                  None if self.all_params is None else take_seed(self.all_params, index))
+        return TreeResult(self.config, unpool(self.evaluation, self.seeds)[index],
+                          self.training_steps, self.train_seconds, {}, params, types, self.note)
 
     def per_type(self) -> dict[str, dict]:
         if self.types is None:
@@ -100,7 +124,7 @@ class TreeResult:
 
     def row(self) -> dict[str, Any]:
         row = report.fight_row(self.config, self.evaluation, self.training_steps,
-                               self.train_seconds)
+                               self.train_seconds, self.seeds)
         if self.types is not None:
             row["per_type"] = self.per_type()
         if self.note:
@@ -179,39 +203,61 @@ def evaluate(trainer_or_tree, params, worlds, n: int, key, typed: bool,
     return res, (rotation_types(total, n_types) if typed else None)
 
 
+def evaluate_all(trainer, params, worlds, n: int, key, typed: bool, mode: str = "as_trained"
+                 ) -> tuple[EvalResult, np.ndarray | None]:
+    """`evaluate` of every seed of `params` (a leading seed axis) on the same missions,
+    pooled seed-major (with the types repeated per seed)."""
+    if typed:
+        n_types = int(worlds.static.n_mob_types)
+        total, reset = n * n_types, rotation_reset(worlds)
+    else:
+        total, reset = n, None
+    tick = jax.vmap(lambda p: evaluation_params(trainer, p, mode))(params)
+    evaluations = evaluate_seeds(trainer.tree, tick, worlds, fight_reward, total, key,
+                                 reset=reset)
+    types = np.tile(rotation_types(total, n_types), len(evaluations)) if typed else None
+    return pool_evaluations(evaluations), types
+
+
 def save_policies(out: Path | None, config: TreeConfiguration, trainer,
-                  params: Mapping[str, Any]) -> None:
-    """Each learning node's policy into `out/checkpoints/<configuration>__<node>.jbt`."""
+                  params: Mapping[str, Any], seed: int = 0) -> None:
+    """Each learning node's policy into `out/checkpoints/<configuration>__<node>.jbt` (seed
+    `seed`'s: `train.nodes.seeds.seed_path`)."""
     if out is None:
         return
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     for name in params:
-        export_policy(policy_path(out, config, name), trainer, name, params[name],
+        export_policy(policy_path(out, config, name, seed), trainer, name, params[name],
                       configuration=config.name)
 
 
-def policy_path(out: Path, config: TreeConfiguration, node: str) -> Path:
-    """Where `save_policies` puts a configuration's node policy."""
+def policy_path(out: Path, config: TreeConfiguration, node: str, seed: int = 0) -> Path:
+    """Where `save_policies` puts a configuration's node policy (of seed `seed`)."""
     slug = re.sub(r"[^a-z0-9]+", "_", node.lower()).strip("_")
-    return out / "checkpoints" / f"{config.slug}__{slug}.jbt"
+    return seed_path(out / "checkpoints" / f"{config.slug}__{slug}.jbt", seed)
 
 
 def train_row(config: TreeConfiguration, worlds, budget: Budget, key, out: Path | None,
               progress: bool, typed: bool, training: NodeTraining = NodeTraining()
               ) -> tuple[TreeResult, Any]:
-    """Train a configuration's learning nodes, evaluate them, save their policies."""
+    """Train a configuration's learning nodes, evaluate them, save their policies. `key` is
+    one key or stacked seed keys (`train.nodes.seeds`): the seeds train together and are
+    evaluated on the first seed's missions."""
     s = setup(config.build(), worlds, config.nodes, budget, training)
-    k_train, k_eval = jax.random.split(key)
+    keys = split_keys(as_seed_keys(key), 2)
+    k_train, k_eval = keys[:, 0], keys[0, 1]
     start = time.perf_counter()
-    result = train_tree(s, k_train, progress=progress,
-                        log_dir=None if out is None else out / "logs" / config.slug)
+    result = train_seeds(s, k_train, progress=progress,
+                         log_dir=None if out is None else out / "logs" / config.slug)
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
-    ev, types = evaluate(result.trainer, result.params, worlds, budget.eval_episodes, k_eval,
-                         typed, budget.eval_mode)
-    save_policies(out, config, result.trainer, result.params)
-    return TreeResult(config, ev, int(result.state.env_steps), seconds,
-                      mission_curve(result.history), result.params, types), result.trainer
+    ev, types = evaluate_all(result.trainer, result.params, worlds, budget.eval_episodes,
+                             k_eval, typed, budget.eval_mode)
+    for i in range(result.seeds):
+        save_policies(out, config, result.trainer, result.seed_params(i), i)
+    return TreeResult(config, ev, int(result.state.env_steps[0]), seconds,
+                      seeds_curve(result.histories), result.seed_params(0), types,
+                      seeds=result.seeds, all_params=result.params), result.trainer
 
 
 def fixed_row(config: TreeConfiguration, worlds, n: int, key, typed: bool) -> TreeResult:
@@ -234,5 +280,6 @@ def printer(progress: bool) -> Callable[[TreeResult], None]:
 
 __all__ = [
     "EXPERIMENT1_DQN", "NodeTraining", "TreeConfiguration", "TreeResult", "evaluate",
-    "fixed_row", "policy_path", "printer", "save_policies", "select", "setup", "train_row",
+    "evaluate_all", "fixed_row", "policy_path", "printer", "save_policies", "select", "setup",
+    "train_row",
 ]

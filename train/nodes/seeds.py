@@ -1,0 +1,268 @@
+"""N independent seeds of one tree run, trained together in one jitted program.
+
+    result = train_seeds(setup, seed_keys([0, 1, 2, 3, 4]))
+    result.params["Fight"]            # every leaf has a leading seed axis of 5
+    result.histories[2]["tree/mission/episode_return"]   # seed 2's curve, as train_tree names it
+
+`SeedTrainer` wraps any trainer with the interface `train.io.run.run_training` drives (`init(key)`,
+`update(state)`, `config`, `num_updates`, `guard_names(state)`) and vmaps it over a leading seed
+axis of everything it carries: learner states, worlds, pools and keys. Seed `i` of a run started
+from `keys` follows the run `trainer` makes from `keys[i]` alone (to float tolerance: batched
+matrix products may sum in another order). The metrics are kept per seed ("tree/seed3/Fight/loss")
+so the CSV log holds every seed's columns; one checkpoint holds the whole seed axis and resumes
+exactly. A seed's key is `jax.random.key(seed)`, as a one-seed run of that seed would use.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from train.io.metrics import metric_prefix
+from train.io.run import run_training
+from train.nodes.evaluate import EvalResult, make_evaluator
+from train.nodes.rewards import RewardFn
+from train.nodes.trainer import TreeLearningSetup, TreeTrainer, make_tree_trainer
+
+SEED_PREFIX = "seed"
+"""Per-seed metric columns are named "<prefix>/seed<i>/<metric>"."""
+
+
+class SeedError(ValueError):
+    """Seed keys or a seed index that cannot work."""
+
+
+@dataclass(frozen=True)
+class SeedsConfig:
+    """What a seed run's checkpoint records: the wrapped run's config and the number of seeds
+    (so that a checkpoint of 5 seeds is refused by a run of 3, naming `seeds`)."""
+
+    run: Any
+    seeds: int
+
+    @property
+    def updates_per_call(self) -> int:
+        return int(self.run.updates_per_call)
+
+
+def seed_keys(seeds: Sequence[int]) -> jax.Array:
+    """The start keys of `seeds` (ints), stacked: `jax.random.key(s)` for each."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise SeedError("seed_keys: no seeds given")
+    if len(set(seeds)) != len(seeds):
+        raise SeedError(f"seed_keys: seeds must differ, got {seeds}")
+    return jnp.stack([jax.random.key(s) for s in seeds])
+
+
+def num_seeds(keys: jax.Array) -> int:
+    """The length of a stacked key array's seed axis (refusing anything else)."""
+    if not (hasattr(keys, "dtype") and jax.dtypes.issubdtype(keys.dtype, jax.dtypes.prng_key)):
+        raise SeedError(f"seed keys must be a typed key array (jax.random.key), got "
+                        f"{type(keys).__name__}")
+    if keys.ndim != 1 or keys.shape[0] < 1:
+        raise SeedError(f"seed keys must have shape (seeds,), got {keys.shape}")
+    return int(keys.shape[0])
+
+
+def split_keys(keys: jax.Array, num: int) -> jax.Array:
+    """`jax.random.split(k, num)` of every seed's key: shape (seeds, num)."""
+    return jax.vmap(lambda k: jax.random.split(k, num))(keys)
+
+
+def take_seed(tree: Any, index: int) -> Any:
+    """Seed `index` of a pytree with a leading seed axis."""
+    return jax.tree.map(lambda x: x[index], tree)
+
+
+def stack_seeds(trees: Sequence[Any]) -> Any:
+    """The per-seed pytrees `trees` stacked along a new leading seed axis."""
+    if not trees:
+        raise SeedError("stack_seeds: nothing to stack")
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+
+
+class SeedTrainer:
+    """`trainer` vmapped over a leading seed axis (the interface `run_training` drives).
+
+    `init(keys)` takes stacked keys (`seed_keys`); `update(state)` returns metrics with the
+    per-seed ones under "seed<i>/", "env_steps" once (every seed counts the same ticks) and one
+    "guard" whose code `guard_names` reads as "seed<i>/<what went non-finite>"."""
+
+    def __init__(self, trainer: Any, seeds: int) -> None:
+        if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+            raise SeedError(f"SeedTrainer: seeds must be an int >= 1, got {seeds!r}")
+        self.trainer = trainer
+        self.seeds = seeds
+        self.config = SeedsConfig(trainer.config, seeds)
+        self.num_updates = trainer.num_updates
+        self.metric_prefix = metric_prefix(trainer.config)
+        self._guard_names: list[str] | None = None
+
+    def init(self, keys: jax.Array) -> Any:
+        # seed by seed in a loop (lax.map): world generation compiles as for one seed, where a
+        # vmapped world generator compiles far slower; init runs once, so its time is small
+        return jax.lax.map(self.trainer.init, keys)
+
+    def update(self, state: Any) -> tuple[Any, dict]:
+        state, metrics = jax.vmap(self.trainer.update)(state)
+        metrics = dict(metrics)
+        out: dict[str, Any] = {}
+        if "env_steps" in metrics:
+            out["env_steps"] = metrics.pop("env_steps")[0]
+        guard = metrics.pop("guard", None)
+        if guard is not None:
+            out["guard"] = self._seed_guard(guard, self._per_seed_guards(state))
+        for i in range(self.seeds):
+            out[f"{SEED_PREFIX}{i}"] = take_seed(metrics, i)
+        return state, out
+
+    def _per_seed_guards(self, state: Any) -> int:
+        if self._guard_names is None:
+            shapes = jax.eval_shape(lambda s: take_seed(s, 0), state)
+            self._guard_names = list(self.trainer.guard_names(shapes))
+        return len(self._guard_names)
+
+    def _seed_guard(self, guard: jax.Array, per_seed: int) -> jax.Array:
+        """(seeds, updates) codes (-1: fine) -> (updates,): the first bad seed's code, offset by
+        `seed * per_seed`."""
+        bad = guard >= 0
+        first = jnp.argmax(bad, axis=0)
+        code = jnp.take_along_axis(guard, first[None], axis=0)[0] + first * per_seed
+        return jnp.where(bad.any(axis=0), code, -1)
+
+    def guard_names(self, state: Any) -> list[str]:
+        """What each value of the combined `guard` metric names."""
+        self._per_seed_guards(state)
+        return [f"{SEED_PREFIX}{i}/{name}" for i in range(self.seeds)
+                for name in self._guard_names]
+
+
+def split_history(history: Mapping[str, np.ndarray], seeds: int, prefix: str = "tree"
+                  ) -> list[dict[str, np.ndarray]]:
+    """A seed run's history as one history per seed, named as a one-seed run names them
+    ("tree/seed2/Fight/loss" -> seed 2's "tree/Fight/loss"; "update", "env_steps" shared)."""
+    out: list[dict[str, np.ndarray]] = [{} for _ in range(seeds)]
+    head = f"{prefix}/{SEED_PREFIX}"
+    for name, column in history.items():
+        if name.startswith(head):
+            index, _, rest = name[len(head):].partition("/")
+            out[int(index)][f"{prefix}/{rest}"] = column
+        else:
+            for h in out:
+                h[name] = column
+    return out
+
+
+class SeedsResult(NamedTuple):
+    """What `train_seeds` returns: parameters and final state with a leading seed axis, each
+    seed's history (as `train_tree` names its columns) and the one-seed trainer (its `tree`,
+    `act_params`, learners)."""
+
+    params: dict[str, Any]
+    state: Any
+    histories: list[dict[str, np.ndarray]]
+    trainer: TreeTrainer
+
+    @property
+    def seeds(self) -> int:
+        return len(self.histories)
+
+    def seed_params(self, index: int) -> dict[str, Any]:
+        """Seed `index`'s parameters by node, as a one-seed run returns them."""
+        return take_seed(self.params, index)
+
+
+def train_seeds(
+    setup: TreeLearningSetup,
+    keys: jax.Array,
+    total_steps: int | None = None,
+    checkpoint_dir: str | os.PathLike | None = None,
+    log_dir: str | os.PathLike | None = None,
+    progress: bool = True,
+    resume: bool = False,
+    checkpoint_every: int = 1,
+    stop_after: int | None = None,
+) -> SeedsResult:
+    """`train.nodes.trainer.train_tree` for every seed key of `keys` (shape (seeds,)) at once:
+    one jitted update trains them all. The arguments are `train_tree`'s; the checkpoint under
+    `checkpoint_dir` holds every seed (resume continues them all exactly), the metrics CSV
+    under `log_dir` has every seed's columns ("tree/seed<i>/...")."""
+    seeds = num_seeds(keys)
+    if total_steps is not None:
+        setup = dataclasses.replace(setup, config=setup.config.replace(total_steps=total_steps))
+    trainer = make_tree_trainer(setup)
+    wrapped = SeedTrainer(trainer, seeds)
+    updates = trainer.num_updates if stop_after is None else int(stop_after)
+    if not 1 <= updates <= trainer.num_updates:
+        raise ValueError(f"train_seeds: stop_after={stop_after} must be in [1, "
+                         f"{trainer.num_updates}] (the run's updates)")
+    state, history = run_training(wrapped, keys, updates, checkpoint_dir, log_dir, progress,
+                                  resume, checkpoint_every)
+    histories = split_history(history, seeds, wrapped.metric_prefix)
+    return SeedsResult(state.params, state, histories, trainer)
+
+
+def evaluate_seeds(tree: Any, tick_params: Any, env: Any, reward_fn: RewardFn,
+                   n_episodes: int, key: jax.Array, max_steps: int | None = None,
+                   reset: Any = None) -> list[EvalResult]:
+    """`train.nodes.evaluate.evaluate_tree` of every seed's tick parameters (`tick_params`
+    with a leading seed axis) on the same `n_episodes` missions (one `key` for all seeds).
+    One evaluator, compiled once, runs seed after seed, so each seed's result is exactly what
+    evaluating it alone gives. Returns one `EvalResult` per seed."""
+    leaves = jax.tree.leaves(tick_params)
+    if not leaves:
+        raise SeedError("evaluate_seeds: tick_params has no arrays to read the seed axis from")
+    seeds = int(leaves[0].shape[0])
+    evaluate = make_evaluator(tree, env, reward_fn, n_episodes, max_steps, reset)
+    out = []
+    for i in range(seeds):
+        reward, health, steps, terminated = jax.device_get(
+            evaluate(take_seed(tick_params, i), key))
+        out.append(EvalResult(np.asarray(reward, np.float64), np.asarray(health, np.float64),
+                              np.asarray(steps, np.int64), np.asarray(terminated, bool)))
+    return out
+
+
+def pool_evaluations(results: Sequence[EvalResult]) -> EvalResult:
+    """Per-seed evaluations as one, seed-major (seed 0's missions first); `unpool` undoes it."""
+    if not results:
+        raise SeedError("pool_evaluations: no evaluations")
+    sizes = {len(r.reward) for r in results}
+    if len(sizes) != 1:
+        raise SeedError(f"pool_evaluations: seeds have different mission counts {sorted(sizes)}")
+    return EvalResult(*(np.concatenate([np.asarray(getattr(r, f)) for r in results])
+                        for f in EvalResult._fields))
+
+
+def unpool(evaluation: EvalResult, seeds: int) -> list[EvalResult]:
+    """A pooled evaluation (`pool_evaluations`) split back into its `seeds` equal parts."""
+    n = len(evaluation.reward)
+    if seeds < 1 or n % seeds:
+        raise SeedError(f"unpool: {n} missions do not split into {seeds} equal seeds")
+    parts = [np.split(np.asarray(getattr(evaluation, f)), seeds) for f in EvalResult._fields]
+    return [EvalResult(*(p[i] for p in parts)) for i in range(seeds)]
+
+
+def seed_path(path: str | os.PathLike, index: int) -> Path:
+    """Where seed `index`'s copy of a file goes: `path` itself for seed 0, else
+    `<stem>.seed<index><suffix>` beside it (so a one-seed run's files keep their names)."""
+    path = Path(path)
+    if index == 0:
+        return path
+    return path.with_name(f"{path.stem}.{SEED_PREFIX}{index}{path.suffix}")
+
+
+__all__ = [
+    "SEED_PREFIX", "SeedError", "SeedTrainer", "SeedsConfig", "SeedsResult", "evaluate_seeds",
+    "num_seeds", "pool_evaluations", "seed_keys", "seed_path", "split_history", "split_keys",
+    "stack_seeds", "take_seed", "train_seeds", "unpool",
+]
