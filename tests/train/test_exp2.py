@@ -112,8 +112,12 @@ def test_run_exp2_tiny_writes_a_valid_table(tmp_path):
             assert r[m]["min"] <= r[m]["mean"] <= r[m]["max"]
     assert rows[2]["note"].startswith("policy of Experiment 1's 'DQN 8 move stop'")
     assert (tmp_path / "exp1_source" / "checkpoints" / "dqn_8_move_stop.jbt").exists()
-    for f in ("table.md", "learning_curves.png", "box_reward.png", "episodes.json"):
+    for f in ("table.md", "box_reward.png", "episodes.json", "curves.json"):
         assert (tmp_path / f).exists()
+    # Figure 16 is drawn where a learned row has curve points (at tiny no mission may end)
+    curves = json.loads((tmp_path / "curves.json").read_text())
+    drawn = any(c.get("env_steps") for c in curves.values())
+    assert (tmp_path / "learning_curves.png").exists() == drawn
     assert (tmp_path / "checkpoints" / "dqn__control.jbt").exists()
 
 

@@ -157,8 +157,9 @@ def test_learned_row_trains_saves_and_reloads(tmp_path):
     # the same policy, evaluated again with the run's evaluation key, gives the same table
     again = ex.evaluate_policy(trainer, {"Fight": params}, BUDGETS["tiny"].eval_episodes,
                                jax.random.split(jax.random.split(jax.random.key(0), 1)[0])[1])
-    assert again.summary() == pytest.approx({k: rows[0][k] for k in ("reward", "health",
-                                                                      "steps")})
+    summary = again.summary()
+    for k in ("reward", "health", "steps"):
+        assert summary[k] == pytest.approx({m: rows[0][k][m] for m in summary[k]}), k
 
 
 @pytest.mark.slow
