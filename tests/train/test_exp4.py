@@ -24,7 +24,11 @@ from train.thesis.house_leaves import (
     manual_move,
 )
 from train.thesis.house_worlds import StagedHouseWorlds, training_worlds
-from train.thesis.rewards import movement_reward, targeting_reward
+from train.thesis.rewards import (
+    movement_reward,
+    shaped_targeting_reward,
+    targeting_reward,
+)
 
 
 @pytest.fixture(scope="module")
@@ -276,3 +280,16 @@ def test_every_node_action_sets_the_walk(targeting):
         for field in ("forward", "strafe"):
             assert field in command, (action.name, field)
             assert int(command[field]) != int(template[field]), (action.name, field)
+
+
+def test_the_aim_shaping_pays_per_degree_closed_on_the_face(env):
+    base = _obs(env, face_distance=2.0, agent_position=[12.5, 4.0, 5.0],
+                target_stand=[12.5, 4.0, 5.5], face_yaw=-20.0, face_pitch=10.0)
+    turned = dict(base, face_yaw=jnp.asarray(-15.0), face_pitch=jnp.asarray(12.0))  # 30 -> 27
+    aim = shaped_targeting_reward.aim
+    assert aim > 0 and targeting_reward.aim == 0.0  # Table 7's row has none
+    assert float(shaped_targeting_reward(base, turned, _trace())) == pytest.approx(
+        -0.5 + aim * 3.0)
+    assert float(targeting_reward(base, turned, _trace())) == pytest.approx(-0.5)
+    assert float(shaped_targeting_reward(turned, base, _trace())) == pytest.approx(
+        -0.5 - aim * 3.0)

@@ -44,7 +44,7 @@ from train.thesis.house_leaves import (
     manual_move,
 )
 from train.thesis.house_worlds import HOUSES, training_worlds, worlds
-from train.thesis.rewards import movement_reward, targeting_reward
+from train.thesis.rewards import movement_reward, shaped_targeting_reward
 from train.thesis.spaces import house_actions as node_actions
 from train.thesis.spaces import movement_observation, targeting_observation
 
@@ -148,14 +148,16 @@ TARGETING_SCALE = 0.01
 
 
 def learning_setup(budget: str | Budget, env: SimWorlds | None = None) -> TreeLearningSetup:
-    """The learned tree, its worlds and both nodes' learners: one rollout, two DQNs."""
+    """The learned tree, its worlds and both nodes' learners: one rollout, two DQNs. Targeting
+    learns from Table 7's row plus the aim shaping (`rewards.shaped_targeting_reward`): on the
+    sparse row alone it places no block at the quick budget."""
     budget = budget_of(budget)
     algo = house_dqn(budget)
     return TreeLearningSetup(
         tree=learned_tree(), env=env or training_worlds("roof"), blackboard=blackboard(),
         learners={MOVEMENT: NodeLearner(algo, reward=movement_reward,
                                         reward_scale=MOVEMENT_SCALE),
-                  TARGETING: NodeLearner(algo, reward=targeting_reward,
+                  TARGETING: NodeLearner(algo, reward=shaped_targeting_reward,
                                          reward_scale=TARGETING_SCALE)},
         config=budget.tree_config("dqn"))
 

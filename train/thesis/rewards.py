@@ -62,18 +62,26 @@ class MovementReward:
 class TargetingReward:
     """Table 7, *Targeting: `step` per tick, `target` when placing would now fill the target
     cell, `strayed` when it leaves its place (`house_leaves.targeting_keeps`: Movement takes
-    over)."""
+    over). `aim` (0 in Table 7) adds that many per degree the view closes on the face, the
+    shaping Table 7 gives Movement's distance."""
 
     step: float = -0.5
     target: float = 1000.0
     strayed: float = -3000.0
+    aim: float = 0.0
 
     def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
-        del obs, node
+        del node
         on = placeable_aimed(next_obs)
         far = ~targeting_keeps(next_obs)
+        closer = aim_error(obs) - aim_error(next_obs)
         return (jnp.float32(self.step) + jnp.where(on, self.target, 0.0)
-                + jnp.where(far & ~on, self.strayed, 0.0))
+                + jnp.where(far & ~on, self.strayed, 0.0) + self.aim * closer)
+
+
+def aim_error(obs: Obs) -> jax.Array:
+    """Degrees between the view and the face to aim at (|yaw| + |pitch| to its centre)."""
+    return jnp.abs(obs["face_yaw"]) + jnp.abs(obs["face_pitch"])
 
 
 movement_reward = MovementReward()
@@ -82,6 +90,11 @@ movement_reward = MovementReward()
 targeting_reward = TargetingReward()
 """Table 7's *Targeting row."""
 
+shaped_targeting_reward = TargetingReward(aim=5.0)
+"""Table 7's *Targeting row plus 5 per degree closed on the face (one 5-degree turn toward it:
+25, as one block closer gives Movement); the thesis found Targeting "never able to truly
+stabilise" on Table 7's sparse row."""
 
-__all__ = ["FightReward", "MovementReward", "TargetingReward", "fight_reward",
-           "movement_reward", "status_reward", "targeting_reward"]
+
+__all__ = ["FightReward", "MovementReward", "TargetingReward", "aim_error", "fight_reward",
+           "movement_reward", "shaped_targeting_reward", "status_reward", "targeting_reward"]
