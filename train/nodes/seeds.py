@@ -15,7 +15,6 @@ exactly. A seed's key is `jax.random.key(seed)`, as a one-seed run of that seed 
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -30,7 +29,7 @@ from train.io.metrics import metric_prefix
 from train.io.run import run_training
 from train.nodes.evaluate import EvalResult, make_evaluator
 from train.nodes.rewards import RewardFn
-from train.nodes.trainer import TreeLearningSetup, TreeTrainer, make_tree_trainer
+from train.nodes.trainer import TreeLearningSetup, TreeTrainer, prepare_run
 
 SEED_PREFIX = "seed"
 """Per-seed metric columns are named "<prefix>/seed<i>/<metric>"."""
@@ -191,22 +190,18 @@ def train_seeds(
     resume: bool = False,
     checkpoint_every: int = 1,
     stop_after: int | None = None,
+    devices: Any = None,
 ) -> SeedsResult:
     """`train.nodes.trainer.train_tree` for every seed key of `keys` (shape (seeds,)) at once:
     one jitted update trains them all. The arguments are `train_tree`'s; the checkpoint under
     `checkpoint_dir` holds every seed (resume continues them all exactly), the metrics CSV
-    under `log_dir` has every seed's columns ("tree/seed<i>/...")."""
+    under `log_dir` has every seed's columns ("tree/seed<i>/..."); `devices` as `train_tree`'s
+    (the worlds of every seed split over them)."""
     seeds = num_seeds(keys)
-    if total_steps is not None:
-        setup = dataclasses.replace(setup, config=setup.config.replace(total_steps=total_steps))
-    trainer = make_tree_trainer(setup)
+    trainer, updates = prepare_run(setup, total_steps, stop_after, "train_seeds")
     wrapped = SeedTrainer(trainer, seeds)
-    updates = trainer.num_updates if stop_after is None else int(stop_after)
-    if not 1 <= updates <= trainer.num_updates:
-        raise ValueError(f"train_seeds: stop_after={stop_after} must be in [1, "
-                         f"{trainer.num_updates}] (the run's updates)")
     state, history = run_training(wrapped, keys, updates, checkpoint_dir, log_dir, progress,
-                                  resume, checkpoint_every)
+                                  resume, checkpoint_every, mesh=devices)
     histories = split_history(history, seeds, wrapped.metric_prefix)
     return SeedsResult(state.params, state, histories, trainer)
 

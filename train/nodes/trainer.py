@@ -296,16 +296,24 @@ def train_tree(
     which a later call with `resume=True` finishes as if it had never stopped. `devices` (a
     count, devices or a mesh, see `train.io.distributed.world_mesh`) splits the worlds over
     that many devices; in a multi-process run all processes' devices are used by default."""
+    trainer, updates = prepare_run(setup, total_steps, stop_after, "train_tree")
+    state, history = run_training(trainer, key, updates, checkpoint_dir, log_dir,
+                                  progress, resume, checkpoint_every, mesh=devices)
+    return TreeTrainResult(state.params, state, history, trainer)
+
+
+def prepare_run(setup: TreeLearningSetup, total_steps: int | None, stop_after: int | None,
+                caller: str) -> tuple[TreeTrainer, int]:
+    """The trainer of `setup` (with `total_steps` if given) and the updates to run now
+    (`stop_after`, default all), checked: what `train_tree` and `train_seeds` share."""
     if total_steps is not None:
         setup = dataclasses.replace(setup, config=setup.config.replace(total_steps=total_steps))
     trainer = make_tree_trainer(setup)
     updates = trainer.num_updates if stop_after is None else int(stop_after)
     if not 1 <= updates <= trainer.num_updates:
-        raise ValueError(f"train_tree: stop_after={stop_after} must be in [1, "
+        raise ValueError(f"{caller}: stop_after={stop_after} must be in [1, "
                          f"{trainer.num_updates}] (the run's updates)")
-    state, history = run_training(trainer, key, updates, checkpoint_dir, log_dir,
-                                  progress, resume, checkpoint_every, mesh=devices)
-    return TreeTrainResult(state.params, state, history, trainer)
+    return trainer, updates
 
 
 # ---------------------------------------------------------------- one node's parameters
@@ -345,5 +353,6 @@ def load_node_params(path: str | os.PathLike, trainer: TreeTrainer, name: str) -
 
 __all__ = [
     "TreeConfig", "TreeLearningSetup", "TreeTrainResult", "TreeTrainer", "TreeTrainerState",
-    "load_node_params", "make_tree_trainer", "node_meta", "save_node_params", "train_tree",
+    "load_node_params", "make_tree_trainer", "node_meta", "prepare_run", "save_node_params",
+    "train_tree",
 ]
