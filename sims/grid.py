@@ -40,10 +40,15 @@ def block_at(grid: jax.Array, cell: jax.Array) -> jax.Array:
     return jnp.where(inside, value, outside)
 
 
+def is_solid(block: jax.Array) -> jax.Array:
+    """Whether block ids collide (`constants.SOLID`: all but air and the passable door), as two
+    compares: under vmap a table lookup is a gather and costs far more."""
+    return (block != const.Block.AIR) & (block != const.Block.DOOR)
+
+
 def solid_at(grid: jax.Array, cell: jax.Array) -> jax.Array:
     """Whether the blocks at integer cells (..., 3) are solid (collide)."""
-    block = block_at(grid, cell)
-    return (block != const.Block.AIR) & (block != const.Block.DOOR)  # constants.SOLID
+    return is_solid(block_at(grid, cell))
 
 
 def cell_of(point: jax.Array) -> jax.Array:
@@ -72,7 +77,7 @@ def solid_columns(grid: jax.Array) -> jax.Array:
     through `write_block`."""
     Y = grid.shape[1]
     dtype = column_dtype(Y)
-    solid = (grid != const.Block.AIR) & (grid != const.Block.DOOR)
+    solid = is_solid(grid)
     bits = jnp.left_shift(jnp.uint32(1), jnp.arange(Y, dtype=jnp.uint32))
     masks = jnp.sum(jnp.where(solid, bits[None, :, None], jnp.uint32(0)), axis=1, dtype=jnp.uint32)
     return masks.astype(dtype)
@@ -106,7 +111,7 @@ def write_block(
     flat = columns.reshape(-1)
     bit = jnp.left_shift(jnp.uint32(1), jnp.clip(y, 0, Y - 1).astype(jnp.uint32))
     old = flat[jnp.clip(col, 0, flat.shape[0] - 1)].astype(jnp.uint32)
-    solid = (value != const.Block.AIR) & (value != const.Block.DOOR)
+    solid = is_solid(value)
     new = jnp.where(solid, old | bit, old & ~bit).astype(columns.dtype)
     target = jnp.where(do, col, flat.shape[0])
     columns = flat.at[target].set(new, mode="drop").reshape(columns.shape)

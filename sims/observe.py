@@ -6,10 +6,9 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from sims import constants as const
 from sims import mobs as mobs_lib
 from sims.agent import eye
-from sims.grid import block_at, cell_of
+from sims.grid import block_at, cell_of, is_solid
 from sims.physics import heading, length, wrap_degrees, yaw_pitch_towards
 from sims.state import Params, World
 from sims.step import target_point
@@ -45,7 +44,7 @@ def blocked(world: World, around: jax.Array) -> jax.Array:
     px = jnp.floor(p[0] + _PROBE * dirs[:, 0]).astype(jnp.int32) - jnp.floor(p[0]).astype(jnp.int32)
     pz = jnp.floor(p[2] + _PROBE * dirs[:, 1]).astype(jnp.int32) - jnp.floor(p[2]).astype(jnp.int32)
     feet = around[:, 1, :].reshape(-1)
-    solid = (feet != const.Block.AIR) & (feet != const.Block.DOOR)
+    solid = is_solid(feet)
     mask = jnp.sum(jnp.where(solid, _NINE_BITS, 0))
     slot = jnp.clip((px + 1) * 3 + (pz + 1), 0, 8)  # probes move under one block: |px|, |pz| <= 1
     return ((mask >> slot) & 1) == 1

@@ -17,6 +17,7 @@ from jaxbt import RUNNING, SUCCESS, Action, Condition, Entry, Forget, IsKnown, R
 from sims import constants
 from sims.constants import Block, Item, Recipe
 from sims.crafting import can_craft
+from sims.grid import is_solid
 from sims.house import towards
 
 LOG_PLANKS = 4  # planks one log crafts into (constants.Recipe.PLANKS)
@@ -220,10 +221,6 @@ def house_actions() -> dict[str, Action | Remember | IsKnown | Forget]:
 # ---------------------------------------------------------------- the manual motor layer
 
 
-def _solid(block: jax.Array) -> jax.Array:
-    return (block != Block.AIR) & (block != Block.DOOR)
-
-
 def _ahead(obs) -> jax.Array:
     """The (x, z) offset, each -1..1, of the cell just ahead of the agent's feet."""
     yaw = jnp.deg2rad(obs["agent_yaw"])
@@ -235,7 +232,7 @@ def _ahead(obs) -> jax.Array:
 def head_blocked(obs) -> jax.Array:
     """A solid block at head height just ahead of the agent (`obs["blocked"]` is the feet's)."""
     off = _ahead(obs)
-    return _solid(obs["surroundings"][1 + off[0], 2, 1 + off[1]])
+    return is_solid(obs["surroundings"][1 + off[0], 2, 1 + off[1]])
 
 
 def can_step_up(obs) -> jax.Array:
@@ -243,8 +240,8 @@ def can_step_up(obs) -> jax.Array:
     ahead one higher (where the head goes)."""
     off = _ahead(obs)
     s = obs["surroundings"]
-    return ~(_solid(s[1, 3, 1]) | _solid(s[1 + off[0], 2, 1 + off[1]])
-             | _solid(s[1 + off[0], 3, 1 + off[1]]))
+    return ~(is_solid(s[1, 3, 1]) | is_solid(s[1 + off[0], 2, 1 + off[1]])
+             | is_solid(s[1 + off[0], 3, 1 + off[1]]))
 
 
 MINE_FEET_PITCH = 45.0

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 
 from jaxbt import RUNNING, Action, Condition, Feature, act
 from sims import commands
-from sims.constants import Block
+from sims.grid import is_solid
 from sims.house import towards
 from train.thesis.house_leaves import GOAL, goal_distance
 from train.thesis.leaves import (
@@ -119,7 +119,7 @@ def surroundings_feature() -> Feature:
     """The 3x4x3 blocks around the agent (`obs["surroundings"]`) as 36 solid (1) / free (0)."""
     def fn(obs, bb):
         s = obs["surroundings"].reshape(-1)
-        return ((s != Block.AIR) & (s != Block.DOOR)).astype(jnp.float32)
+        return is_solid(s).astype(jnp.float32)
     return Feature("surroundings", fn, spaces.Box(0.0, 1.0, shape=(36,)))
 
 
