@@ -16,6 +16,7 @@ from typing import Any
 
 import jax
 
+import sims
 from sims.constants import Item
 from sims.house import built_up_to
 from sims.house import observe as house_observe
@@ -68,15 +69,15 @@ class StagedHouseWorlds(SimWorlds):
         return world.replace(agent=world.agent.replace(inventory=inventory))
 
     def reset(self, key: jax.Array, params: Any = None) -> tuple[dict, Any]:
+        params = self.params if params is None else params
         k_world, k_stage = jax.random.split(key)
-        _, world = super().reset(k_world, params)
-        world = self.stage(k_stage, world, params)
-        return self.observation(world, self.params if params is None else params), world
+        world = self.stage(k_stage, sims.reset(k_world, params, self.static), params)
+        return self.observation(world, params), world
 
     def make_pool(self, key: jax.Array, size: int, chunk: int = 64) -> Pool:
         k_pool, k_stage = jax.random.split(key)
-        pool = super().make_pool(k_pool, size, chunk)
-        staged = jax.vmap(self.stage)(jax.random.split(k_stage, size), pool.state)
+        worlds = sims.make_pool(k_pool, self.params, self.static, size, chunk)
+        staged = jax.vmap(self.stage)(jax.random.split(k_stage, size), worlds)
         return Pool(jax.vmap(self.observation, in_axes=(0, None))(staged, self.params), staged)
 
 
