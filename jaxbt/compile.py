@@ -55,6 +55,7 @@ from jaxbt.nodes import (
     Forget,
     Guard,
     IsKnown,
+    LearningControl,
     LearningNode,
     Node,
     Parallel,
@@ -524,6 +525,11 @@ class _Tick:
                 info.path, f"policy returned action {action.dtype}{list(action.shape)}, "
                 f"expected an integer array of shape {list(want)}")
         action = action.astype(jnp.int32)
+        held = None
+        if isinstance(node, LearningControl) and node.memory:
+            running = self._cursor(i) - 1  # the child left RUNNING last tick, or -1
+            held = (running >= 0) & action_mask[jnp.clip(running, 0, action_mask.shape[0] - 1)]
+            action = jnp.where(held, running, action)
         self.learning[node.name] = LearningTrace(
             jnp.asarray(mask, bool), obs_vec, action, action_mask, extras)
         offsets = np.cumsum((0,) + nvec)
@@ -545,6 +551,8 @@ class _Tick:
                 succ = _or(succ, _and(chosen, s.succ))
                 run = _or(run, _and(chosen, s.run))
             group_sts.append(St(succ, run))
+        if held is not None:  # alive (ticked and running) keeps it; otherwise it resets to 0
+            self.pending.append((i, "cursor", self.layout.cursor_slot[i], action + 1))
         if not multi:
             return group_sts[0]
         succ = _all([s.succ for s in group_sts])

@@ -13,7 +13,16 @@ import jax.numpy as jnp
 from jaxbt.blackboard import Entry, check_entries
 from jaxbt.errors import DuplicateNameError, NotANodeError
 from jaxbt.guards import check_structure
-from jaxbt.nodes import Fallback, LearningNode, Node, Repeat, Retry, Sequence, Timeout
+from jaxbt.nodes import (
+    Fallback,
+    LearningControl,
+    LearningNode,
+    Node,
+    Repeat,
+    Retry,
+    Sequence,
+    Timeout,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +49,8 @@ class NodeInfo:
 class TreeState(NamedTuple):
     """What a tree carries from tick to tick (one world; vmap adds a leading axis).
 
-    cursor: int32[n_memory] running child of each composite with memory (0 when not running).
+    cursor: int32[n_memory] running child of each composite with memory (0 when not running;
+    for a LearningControl with memory, the held child + 1).
     counter: int32[n_counters] successes (Repeat), failures (Retry) or ticks (Timeout) so far.
     blackboard / known / age: per declared entry, its value, whether it holds one, and the
     ticks since it was last set.
@@ -123,7 +133,7 @@ def build_layout(root: Node, entries: SequenceT[Entry] = ()) -> TreeLayout:
     def visit(node: Node, path: str, depth: int, parent: int) -> int:
         index = len(infos)
         infos.append(None)  # type: ignore[arg-type]  # placeholder, filled below
-        if isinstance(node, (Sequence, Fallback)) and node.memory:
+        if isinstance(node, (Sequence, Fallback, LearningControl)) and node.memory:
             cursor[index] = len(cursor)
         if isinstance(node, (Repeat, Retry, Timeout)):
             counter[index] = len(counter)

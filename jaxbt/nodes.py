@@ -546,15 +546,23 @@ class LearningAction(LearningNode):
 @_node
 class LearningControl(LearningNode):
     """A learning control-flow node: its children are its action space; each tick its policy
-    picks one child, ticks it and returns that child's status (FAILURE if all are masked)."""
+    picks one child, ticks it and returns that child's status (FAILURE if all are masked).
+
+    `memory=True` runs a choice as an option (call and return): a child that returned RUNNING
+    is ticked again at the next tick without asking the policy, until it returns SUCCESS or
+    FAILURE, is masked, or the node is halted; the trace records the held child as the action.
+    """
 
     name: str
     children: tuple[Node, ...]
     observation: tuple[Condition | Feature, ...] = ()
     masks: tuple[Condition | None, ...] | None = None
+    memory: bool = False
 
     def __post_init__(self) -> None:
         _check_name(self)
+        if not isinstance(self.memory, bool):
+            raise NodeParameterError(_where(self), f"memory must be a bool, got {self.memory!r}")
         _set(self, "children", _check_children(self, self.children))
         self._check_observation()
         if self.masks is not None:

@@ -228,6 +228,12 @@ class _RefTick:
         action, extras = self.ref.tree.policies[node.name](
             params, obs_vec, mask_arr, self.keys[k])
         action = np.asarray(action).astype(np.int32)
+        memory = isinstance(node, LearningControl) and node.memory
+        if memory:  # hold the child left RUNNING last tick while it is not masked
+            running = self.cursor[self.layout.cursor_slot[i]] - 1
+            if running >= 0 and mask[running]:
+                action = np.int32(running)
+            self.cursor[self.layout.cursor_slot[i]] = int(action) + 1  # kept if still running
         self.learning[node.name] = LearningTrace(
             np.bool_(True), np.asarray(obs_vec), action, np.asarray(mask), extras)
         offsets = np.cumsum((0,) + nvec)

@@ -610,7 +610,7 @@ def registry(tree: n.Node) -> dict[str, Factory]:
     for node in _custom_nodes(tree):
         if isinstance(node, n.LearningControl):
             out[ids[id(node)]] = lambda attrs, children, node=node: n.LearningControl(
-                node.name, children, node.observation, node.masks)
+                node.name, children, node.observation, node.masks, node.memory)
         else:
             out[ids[id(node)]] = lambda attrs, node=node: node
     return out

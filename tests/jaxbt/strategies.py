@@ -111,7 +111,7 @@ def _spec(draw: Any, budget: int, leaves: list[str], inner: list[str], maps: lis
     if kind in ("guard", "sub"):
         return (kind, sub(rest))
     if kind == "lcontrol":
-        return ("lcontrol", draw(st.booleans()), split(rest))
+        return ("lcontrol", (draw(st.booleans()), draw(st.booleans())), split(rest))
     if kind == "laction":
         return ("laction", draw(st.integers(1, 4)), draw(st.booleans()))
     if kind == "lmulti":
@@ -217,10 +217,11 @@ class TreeBuilder:
             return bt.SubTree(f"sub{next(self.names)}", self.build(spec[1]))
         if kind == "lcontrol":
             children = [self.build(c) for c in spec[2]]
-            masks = [self.condition() if spec[1] and j % 2 else None
+            masked, memory = spec[1]
+            masks = [self.condition() if masked and j % 2 else None
                      for j in range(len(children))]
             return bt.LearningControl(f"L{next(self.names)}", children,
-                                      self.observation(), masks if spec[1] else None)
+                                      self.observation(), masks if masked else None, memory)
         if kind == "laction":
             actions = [self.action() for _ in range(spec[1])]
             masks = [self.condition() for _ in actions] if spec[2] else None

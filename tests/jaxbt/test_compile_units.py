@@ -288,3 +288,26 @@ def test_flatten_observation_scales_box_and_one_hots_discrete() -> None:
     np.testing.assert_allclose(vec, [0, 1, 0, 0.5, 9.0])
     space = bt.observation_space(node)
     assert space.shape == (5,) and space.high[3] == 1.0 and np.isinf(space.high[4])
+
+
+def test_learning_control_with_memory_holds_a_running_choice() -> None:
+    """memory=True: the child left RUNNING is ticked again whatever the policy says, until it
+    returns, is masked (k == 1 masks child 0) or the node is halted (u == 0)."""
+    def policy(params, obs_vec, mask, key):  # child 1 when the flag is up or child 0 masked
+        return jnp.where((obs_vec[1] > 0) | ~mask[0], 1, 0).astype(jnp.int32), {}
+
+    ctl = bt.LearningControl(
+        "ctl", [status_of("s", "c0", forward=0), status_of("t", "c1", forward=1)],
+        observation=[FLAG], memory=True,
+        masks=[bt.Condition("k != 1?", lambda o, b: o["k"] != 1), None])
+    tree = bt.Sequence([bt.Condition("u?", lambda o, b: o["u"] == 1), ctl])
+    steps = [dict(flag=False, s=R), dict(flag=True, s=R), dict(flag=True, s=S),
+             dict(flag=True, t=R), dict(flag=False, t=R, u=0), dict(flag=False, s=R),
+             dict(flag=False, s=R, k=1, t=R), dict(flag=True, t=S)]
+    _, outs = run(tree, steps, policies={"ctl": policy})
+    chosen = [int(o.trace.learning["ctl"].action) for o in outs[:4]] + [
+        int(o.trace.learning["ctl"].action) for o in outs[5:]]
+    # held through the RUNNING ticks; a new choice after SUCCESS, after a halt and when masked
+    assert chosen == [0, 0, 0, 1, 0, 1, 1]
+    assert [int(o.command["forward"]) for o in outs[:4]] == [0, 0, 0, 1]
+    assert [int(o.state.cursor[0]) for o in outs] == [1, 1, 0, 2, 0, 1, 2, 0]
