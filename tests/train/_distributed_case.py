@@ -17,6 +17,9 @@ import sys
 
 import numpy as np
 
+CASES_ENV = "JAXBT_DEVICE_CASES"
+"""Comma-separated names of the cases to run (the test module sets it)."""
+
 
 def cases():
     """(name, trainer factory): a tree with a DQN node on the side world (a tree-training row
@@ -67,7 +70,10 @@ def main(out: str, mode: str, *dist: str) -> None:
 
     key = jax.random.key(3)
     results: dict[str, np.ndarray] = {}
+    wanted = os.environ.get(CASES_ENV, "").split(",")
     for name, make in cases().items():
+        if name not in wanted:
+            continue
         trainer = make()
         if mode in ("ref", "devices"):
             if mode == "devices":

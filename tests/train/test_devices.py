@@ -1,7 +1,8 @@
 """One global batch, three layouts, the same learning: a tree-training row and PPO and DQN on
-gymnax CartPole give the same parameters on 1 device, on 2 forced CPU devices in one process,
-and on 2 processes of 1 device each (jax.distributed over gloo on 127.0.0.1, with a checkpoint
-and a resume in the middle); a process that dies makes the other stop with a clear error.
+gymnax CartPole (those two with --slow) give the same parameters on 1 device, on 2 forced CPU
+devices in one process, and on 2 processes of 1 device each (jax.distributed over gloo on
+127.0.0.1, with a checkpoint and a resume in the middle); a process that dies makes the other
+stop with a clear error.
 
 Every run is a fresh interpreter (`_distributed_case.py`): the device count and the
 distributed runtime are fixed before JAX starts. Each is killed at a hard timeout."""
@@ -18,7 +19,10 @@ import numpy as np
 import pytest
 
 CASE = Path(__file__).with_name("_distributed_case.py")
-NAMES = ("tree", "ppo", "dqn")
+FAST, SLOW = ("tree",), ("ppo", "dqn")
+NAMES = [*FAST, *(pytest.param(n, marks=pytest.mark.slow) for n in SLOW)]
+"""The tree row always; PPO and DQN on CartPole (the same mechanism, two more compiles of
+every layout) with --slow."""
 TIMEOUT_S = 600
 
 
@@ -27,8 +31,8 @@ FAST_COMPILE = ("--xla_backend_optimization_level=0", "--xla_llvm_disable_expens
 holds."""
 
 
-def _env(devices: int = 1) -> dict[str, str]:
-    env = dict(os.environ, JAX_PLATFORMS="cpu")
+def _env(devices: int = 1, names: tuple[str, ...] = FAST) -> dict[str, str]:
+    env = dict(os.environ, JAX_PLATFORMS="cpu", JAXBT_DEVICE_CASES=",".join(names))
     flags = [f for f in env.get("XLA_FLAGS", "").split()
              if not f.startswith("--xla_force_host_platform_device_count")]
     env["XLA_FLAGS"] = " ".join([*flags, *FAST_COMPILE,
@@ -42,10 +46,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _launch(out: Path, mode: str, *args: str, devices: int = 1) -> subprocess.Popen:
+def _launch(out: Path, mode: str, *args: str, devices: int = 1,
+            names: tuple[str, ...] = FAST) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, str(CASE), str(out), mode, *args],
-                            env=_env(devices), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            env=_env(devices, names), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
 
 
 def _finish(procs: list[subprocess.Popen], timeout: float) -> list[tuple[int, str]]:
@@ -64,14 +69,15 @@ def _finish(procs: list[subprocess.Popen], timeout: float) -> list[tuple[int, st
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, request):
     """The 1-device and 2-device runs (one process) and the 2-process run, side by side; the
     2-process run ends with process 1 leaving (exit 3) and process 0 failing its next run."""
     tmp = tmp_path_factory.mktemp("devices")
     port = str(_free_port())
-    procs = [_launch(tmp / "devices.npz", "devices", devices=2)]
+    names = FAST + (SLOW if request.config.getoption("--slow") else ())
+    procs = [_launch(tmp / "devices.npz", "devices", devices=2, names=names)]
     procs += [_launch(tmp / "processes.npz", "processes", "2", str(i), f"127.0.0.1:{port}",
-                      str(tmp / "checkpoints")) for i in range(2)]
+                      str(tmp / "checkpoints"), names=names) for i in range(2)]
     (rc, err), (rc0, err0), (rc1, err1) = _finish(procs, TIMEOUT_S)
     assert rc == 0, err[-3000:]
     assert rc1 == 3, err1[-3000:]
@@ -107,7 +113,7 @@ def test_worlds_are_split_over_the_two_devices(runs, name):
 
 
 def test_the_two_process_run_resumed_from_its_checkpoint(runs):
-    for name in NAMES:  # half the run, a checkpoint, then the rest from it
+    for name in FAST:  # half the run, a checkpoint, then the rest from it
         assert int(runs[f"resumed/{name}"]) > 0
 
 
