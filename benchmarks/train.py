@@ -144,9 +144,38 @@ def purejaxrl_config():
     )
 
 
-def bench_purejaxrl(seeds: int = PUREJAXRL_SEEDS) -> dict[str, Any]:
+# PureJaxRL's own settings for `purejaxrl/ppo.py` on CartPole-v1 (its __main__ block, DEBUG off),
+# for a side-by-side run when a checkout is given (`--purejaxrl-src`).
+PUREJAXRL_CONFIG = {
+    "LR": 2.5e-4, "NUM_ENVS": 4, "NUM_STEPS": 128, "TOTAL_TIMESTEPS": 500_000,
+    "UPDATE_EPOCHS": 4, "NUM_MINIBATCHES": 4, "GAMMA": 0.99, "GAE_LAMBDA": 0.95,
+    "CLIP_EPS": 0.2, "ENT_COEF": 0.01, "VF_COEF": 0.5, "MAX_GRAD_NORM": 0.5,
+    "ACTIVATION": "tanh", "ENV_NAME": "CartPole-v1", "ANNEAL_LR": True, "DEBUG": False,
+}
+
+
+def purejaxrl_train(src: str):
+    """PureJaxRL's `train(rng)` at PUREJAXRL_CONFIG, imported from a checkout at `src` (the folder
+    holding its `purejaxrl` package; its code is not part of jaxbt and is never copied here)."""
+    sys.path.insert(0, str(Path(src).resolve()))
+    from purejaxrl.ppo import make_train as purejaxrl_make_train
+
+    return purejaxrl_make_train(dict(PUREJAXRL_CONFIG))
+
+
+def _timed(compiled, key, ready) -> tuple[Any, float]:
+    start = time.perf_counter()
+    out = compiled(key)
+    ready(out)
+    return out, time.perf_counter() - start
+
+
+def bench_purejaxrl(seeds: int = PUREJAXRL_SEEDS, purejaxrl_src: str | None = None
+                    ) -> dict[str, Any]:
     """Env steps/s of whole runs at PureJaxRL's configuration (one jit, compiled once, then one
-    timed run per seed) and each seed's final greedy return over 100 episodes."""
+    timed run per seed) and each seed's final greedy return over 100 episodes. With
+    `purejaxrl_src`, PureJaxRL's own `ppo.py` runs in this process too, seed by seed alternately
+    with ours, so the ratio is measured rather than taken from a recorded figure."""
     import jax
 
     from train.algos.ppo import make_train
@@ -156,45 +185,83 @@ def bench_purejaxrl(seeds: int = PUREJAXRL_SEEDS) -> dict[str, Any]:
     start = time.perf_counter()
     compiled = jax.jit(trainer.train).lower(jax.random.key(0)).compile()
     compile_s = time.perf_counter() - start
-    rates, returns, last_train = [], [], []
+    peer = None
+    if purejaxrl_src is not None:
+        start = time.perf_counter()
+        peer = jax.jit(purejaxrl_train(purejaxrl_src)).lower(jax.random.PRNGKey(0)).compile()
+        peer_compile_s = time.perf_counter() - start
+    rates, returns, last_train, peer_rates, peer_last = [], [], [], [], []
     for seed in range(seeds):
-        t = time.perf_counter()
-        state, metrics = compiled(jax.random.key(seed))
-        jax.block_until_ready(state.params)
-        rates.append(int(state.env_steps) / (time.perf_counter() - t))
+        (state, metrics), seconds = _timed(compiled, jax.random.key(seed),
+                                           lambda o: jax.block_until_ready(o[0].params))
+        rates.append(int(state.env_steps) / seconds)
         returns.append(float(trainer.evaluate(state.params, jax.random.key(99),
                                               FINAL_EPISODES).mean()))
         ended = np.asarray(metrics["episodes"])[-20:] > 0
         last_train.append(float(np.asarray(metrics["episode_return"])[-20:][ended].mean()))
+        if peer is not None:
+            out, seconds = _timed(peer, jax.random.PRNGKey(seed), jax.block_until_ready)
+            info = jax.tree.map(np.asarray, out["metrics"])
+            done = info["returned_episode"][-20:]
+            peer_rates.append(info["returned_episode"].size / seconds)
+            peer_last.append(float(info["returned_episode_returns"][-20:][done].mean()))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return {"steps_per_s": rates, "median": float(np.median(rates)), "compile_s": compile_s,
-            "load_average": load,
-            "eval_return": returns, "train_return_last_20_updates": last_train,
-            "env_steps": int(state.env_steps)}
+    result = {"steps_per_s": rates, "median": float(np.median(rates)), "compile_s": compile_s,
+              "load_average": load,
+              "eval_return": returns, "train_return_last_20_updates": last_train,
+              "env_steps": int(state.env_steps)}
+    if peer is not None:
+        ratios = [a / b for a, b in zip(rates, peer_rates, strict=True)]
+        result["purejaxrl"] = {
+            "steps_per_s": peer_rates, "median": float(np.median(peer_rates)),
+            "compile_s": peer_compile_s, "train_return_last_20_updates": peer_last,
+            "ratio_per_seed": ratios, "ratio_median": float(np.median(ratios)),
+        }
+    return result
 
 
 def purejaxrl_markdown(r: dict[str, Any]) -> str:
     lo, hi = PUREJAXRL_STEPS_PER_S
     rates = ", ".join(f"{x:.3g}" for x in r["steps_per_s"])
     rets = ", ".join(f"{x:.0f}" for x in r["eval_return"])
-    return "\n".join([
+    trains = ", ".join(f"{x:.0f}" for x in r["train_return_last_20_updates"])
+    lines = [
         "## PPO at PureJaxRL's CartPole configuration", "",
         "Configuration (PureJaxRL's `ppo.py` CartPole-v1 settings): 4 envs x 128 steps, 4 "
         "epochs of 4 minibatches, 64-64 tanh actor and separate critic, lr 2.5e-4 annealed "
         "linearly, clip 0.2 (value clipped too), GAE 0.95, gamma 0.99, ent 0.01, vf 0.5, grad "
         f"norm 0.5, Adam eps 1e-5, 500k steps ({r['env_steps']} env steps in 976 updates). "
         "The whole run is one jit, compiled once (excluded), then timed once per seed.", "",
-        "| | env steps/s | final greedy return (100 episodes) |", "|---|---|---|",
+        "| | env steps/s | training return, last 20 updates | final greedy return (100 "
+        "episodes) |", "|---|---|---|---|",
         f"| ours, seeds 0-{len(r['steps_per_s']) - 1} | median {r['median']:.3g} ({rates}) | "
-        f"{rets} |",
-        f"| PureJaxRL (figure measured on this kind of machine, same protocol) | {lo:.3g}-"
-        f"{hi:.3g} | 500 |", "",
-        f"Ours / PureJaxRL: {r['median'] / hi:.2f}-{r['median'] / lo:.2f}x (target 1.5x, "
-        f"about 1.6e5 env steps/s). Compile: {r['compile_s']:.1f} s. Load average at the end: "
-        f"{r['load_average']:.1f} on {os.cpu_count()} cores (PureJaxRL's figure is not from this "
-        "process: compare on a quiet machine).",
-    ])
-
+        f"{trains} | {rets} |",
+    ]
+    pj = r.get("purejaxrl")
+    if pj is None:
+        lines += [
+            f"| PureJaxRL (figure measured on this kind of machine, same protocol) | {lo:.3g}-"
+            f"{hi:.3g} | | 500 |", "",
+            f"Ours / PureJaxRL: {r['median'] / hi:.2f}-{r['median'] / lo:.2f}x (target 1.5x). "
+            f"Compile: {r['compile_s']:.1f} s. Load average at the end: "
+            f"{r['load_average']:.1f} on {os.cpu_count()} cores (PureJaxRL's figure is not from "
+            "this process: pass `--purejaxrl-src` to run it side by side).",
+        ]
+    else:
+        peer_rates = ", ".join(f"{x:.3g}" for x in pj["steps_per_s"])
+        ratios = ", ".join(f"{x:.2f}" for x in pj["ratio_per_seed"])
+        peer_trains = ", ".join(f"{x:.0f}" for x in pj["train_return_last_20_updates"])
+        lines += [
+            f"| PureJaxRL's `ppo.py`, same process, seeds alternated with ours | median "
+            f"{pj['median']:.3g} ({peer_rates}) | {peer_trains} | |", "",
+            f"Ours / PureJaxRL, seed by seed: {ratios} (median {pj['ratio_median']:.2f}x; target "
+            f"1.5x). Compile (persistent cache on, so a program compiled before loads "
+            f"from it): ours {r['compile_s']:.1f} s, PureJaxRL {pj['compile_s']:.1f} s. Load "
+            f"average at the end: {r['load_average']:.1f} on {os.cpu_count()} cores.",
+        ]
+        if r.get("purejaxrl_note"):
+            lines += ["", f"PureJaxRL's source: {r['purejaxrl_note']}"]
+    return "\n".join(lines)
 
 
 def ours_ppo_same(steps: int, d: dict = SB3_PPO_DEFAULTS):
@@ -903,10 +970,19 @@ def main() -> None:
                         help="only print compile_breakdown() as JSON (run without a cache)")
     parser.add_argument("--purejaxrl", action="store_true",
                         help="only PPO at PureJaxRL's CartPole configuration (its own section)")
+    parser.add_argument("--purejaxrl-src", default=None,
+                        help="a folder holding PureJaxRL's `purejaxrl` package: run its ppo.py "
+                             "side by side with ours (--purejaxrl)")
+    parser.add_argument("--purejaxrl-note", default=None,
+                        help="where the --purejaxrl-src checkout came from (printed with it)")
+    parser.add_argument("--seeds", type=int, default=PUREJAXRL_SEEDS,
+                        help="--purejaxrl: seeds timed (one run each)")
     args = parser.parse_args()
     quick = args.quick
     if args.purejaxrl:
-        result = bench_purejaxrl()
+        result = bench_purejaxrl(args.seeds, args.purejaxrl_src)
+        if args.purejaxrl_note:
+            result["purejaxrl_note"] = args.purejaxrl_note
         _report.write_section("train_purejaxrl", purejaxrl_markdown(result))
         _report.emit({"bench": "train_purejaxrl", **result})
         return

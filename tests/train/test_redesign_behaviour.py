@@ -1,8 +1,14 @@
-"""The train/ redesign changed no numbers: a few training chunks of Experiment 1's DQN 5 obs and
-PPO 5 obs rows and of DQN and PPO on CartPole, on fixed keys, against metrics recorded at the
-commit before the redesign (tests/train/data/redesign_behaviour.json)."""
+"""Training numbers change only on purpose: a few training chunks of Experiment 1's DQN 5 obs and
+PPO 5 obs rows and of DQN and PPO on CartPole, on fixed keys, against recorded metrics
+(tests/train/data/redesign_behaviour.json). The tree rows are as recorded at the commit before
+the train/ redesign; the flat CartPole rows were re-recorded when EnvBatch began drawing a
+rollout's resets before the rollout (`EnvBatch.draw_resets`), which changed their random stream.
+
+    python tests/train/test_redesign_behaviour.py --record [LABEL ...]   # rewrite the fixture
+"""
 
 import json
+import sys
 from pathlib import Path
 
 import jax
@@ -17,7 +23,10 @@ from train.nodes.trainer import make_tree_trainer
 from train.thesis import exp1 as ex
 from train.thesis.budgets import replace_budget
 
-RECORDED = json.loads((Path(__file__).parent / "data" / "redesign_behaviour.json").read_text())
+FIXTURE = Path(__file__).parent / "data" / "redesign_behaviour.json"
+RECORDED = json.loads(FIXTURE.read_text())
+TREE_ROWS = ("DQN 5 obs", "PPO 5 obs")
+FLAT_ROWS = ("dqn_cartpole", "ppo_cartpole")
 
 
 def _flat(metrics):
@@ -27,6 +36,37 @@ def _flat(metrics):
 
 def _param_sums(params):
     return [float(jnp.sum(jnp.asarray(x, jnp.float32))) for x in jax.tree.leaves(params)]
+
+
+def _run_tree_row(name):
+    budget = replace_budget("tiny", total_steps=16 * 4 * 4 * 3)
+    trainer = make_tree_trainer(ex.learning_setup(ex.configuration(name), budget))
+    state = trainer.init(jax.random.key(7))
+    update = jax.jit(trainer.update)
+    rows = []
+    for _ in range(3):
+        state, metrics = update(state)
+        rows.append(_flat(metrics))
+    return rows, _param_sums(state.params["Fight"]), int(state.env_steps)
+
+
+def _run_flat_row(label):
+    env, env_params = make_gymnax("CartPole-v1")
+    config = (DQNConfig.cartpole(total_timesteps=32 * 100 * 3, updates_per_call=100,
+                                 learning_starts=500) if label == "dqn_cartpole"
+              else PPOConfig.cartpole(total_timesteps=32 * 64 * 30))
+    trainer = make_train(config, env, env_params)
+    state = trainer.init(jax.random.key(3))
+    update = jax.jit(trainer.update)
+    rows = []
+    for _ in range(3):
+        state, metrics = update(state)
+        rows.append({k: np.asarray(v) for k, v in metrics.items()})
+    return rows, _param_sums(state.params), int(state.env_steps)
+
+
+def _run(label):
+    return _run_tree_row(label) if label in TREE_ROWS else _run_flat_row(label)
 
 
 def _compare(label, rows, params, env_steps):
@@ -40,30 +80,32 @@ def _compare(label, rows, params, env_steps):
     np.testing.assert_allclose(params, old["params"], rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("name", ["DQN 5 obs", "PPO 5 obs"])
+@pytest.mark.parametrize("name", TREE_ROWS)
 def test_exp1_rows_train_as_before(name):
-    budget = replace_budget("tiny", total_steps=16 * 4 * 4 * 3)
-    trainer = make_tree_trainer(ex.learning_setup(ex.configuration(name), budget))
-    state = trainer.init(jax.random.key(7))
-    update = jax.jit(trainer.update)
-    rows = []
-    for _ in range(3):
-        state, metrics = update(state)
-        rows.append(_flat(metrics))
-    _compare(name, rows, _param_sums(state.params["Fight"]), int(state.env_steps))
+    _compare(name, *_run_tree_row(name))
 
 
-@pytest.mark.parametrize("label", ["dqn_cartpole", "ppo_cartpole"])
+@pytest.mark.parametrize("label", FLAT_ROWS)
 def test_flat_trainers_train_as_before(label):
-    env, env_params = make_gymnax("CartPole-v1")
-    config = (DQNConfig.cartpole(total_timesteps=32 * 100 * 3, updates_per_call=100,
-                                 learning_starts=500) if label == "dqn_cartpole"
-              else PPOConfig.cartpole(total_timesteps=32 * 64 * 30))
-    trainer = make_train(config, env, env_params)
-    state = trainer.init(jax.random.key(3))
-    update = jax.jit(trainer.update)
-    rows = []
-    for _ in range(3):
-        state, metrics = update(state)
-        rows.append({k: np.asarray(v) for k, v in metrics.items()})
-    _compare(label, rows, _param_sums(state.params), int(state.env_steps))
+    _compare(label, *_run_flat_row(label))
+
+
+def record(labels=TREE_ROWS + FLAT_ROWS) -> None:
+    """Rewrite the fixture's rows for `labels` from the runs the tests make, keeping each row's
+    recorded metric names (so a re-recording changes values, never what is checked)."""
+    recorded = json.loads(FIXTURE.read_text())
+    for label in labels:
+        rows, params, env_steps = _run(label)
+        names = [list(row) for row in recorded[label]["metrics"]]
+        recorded[label] = {
+            "metrics": [{n: np.asarray(row[n]).tolist() for n in keep}
+                        for row, keep in zip(rows, names, strict=True)],
+            "params": params, "env_steps": env_steps,
+        }
+    FIXTURE.write_text(json.dumps(recorded))
+
+
+if __name__ == "__main__":
+    if sys.argv[1:2] != ["--record"]:
+        sys.exit(__doc__)
+    record(tuple(sys.argv[2:]) or TREE_ROWS + FLAT_ROWS)

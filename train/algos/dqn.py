@@ -300,7 +300,8 @@ class DQN:
 
     def init(self, key: jax.Array, params: Any = None) -> LearnerState:
         if params is None:
-            params = self.network.init(key, jnp.zeros((self.obs_size,), jnp.float32))
+            params = networks.init_batched(self.network, key,
+                                           jnp.zeros((self.obs_size,), jnp.float32))
         buffer = buffer_init(example_transition(self.obs_size, self.spec, self.discounted),
                              self.config.buffer_size)
         zero = jnp.zeros((), jnp.int32)

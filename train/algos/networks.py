@@ -47,25 +47,50 @@ def _qr_one_at_a_time(axis_size: int, in_batched: list, a: jax.Array) -> tuple:
     return jax.lax.map(_qr, a), (True, True)
 
 
-# While `init_batched` runs a module's init: the orthogonal kernels asked for so far, as
-# (placeholder, key, shape, scale, dtype); their normal draws are made afterwards, together.
+# While `init_batched` runs a module's init: the random kernels asked for so far, as
+# (placeholder, key, shape, kind, scale, dtype); their draws are made afterwards, together.
 _DEFERRED: contextvars.ContextVar[list | None] = contextvars.ContextVar("deferred", default=None)
+_TRUNCATED_NORMAL_STD = 0.87962566103423978  # std of a standard normal truncated to (-2, 2)
+
+
+def _deferrable(kind: str, scale: float, direct: nn.initializers.Initializer
+                ) -> nn.initializers.Initializer:
+    """`direct`, or inside `init_batched` a placeholder whose draw is made later with others."""
+
+    def init(key: jax.Array, shape: Sequence[int], dtype: jnp.dtype = jnp.float32) -> jax.Array:
+        pending = _DEFERRED.get()
+        if pending is None:
+            return direct(key, shape, dtype)
+        placeholder = jnp.zeros(tuple(shape), dtype)
+        pending.append((placeholder, key, tuple(shape), kind, scale, dtype))
+        return placeholder
+
+    return init
 
 
 def _orthogonal(scale: float) -> nn.initializers.Initializer:
     """`nn.initializers.orthogonal(scale)` for (in, out) kernels, value for value, with the QR
     of a vmapped init (seeds trained at once) taken one matrix at a time (`_qr`)."""
 
-    def init(key: jax.Array, shape: Sequence[int], dtype: jnp.dtype = jnp.float32) -> jax.Array:
-        pending = _DEFERRED.get()
-        if pending is not None:
-            placeholder = jnp.zeros(tuple(shape), dtype)
-            pending.append((placeholder, key, tuple(shape), scale, dtype))
-            return placeholder
+    def direct(key: jax.Array, shape: Sequence[int], dtype: jnp.dtype = jnp.float32
+               ) -> jax.Array:
         n = _normal_shape(shape)
         return _orthogonalise(jax.random.normal(key, n, dtype), shape, scale, dtype)
 
-    return init
+    return _deferrable("orthogonal", scale, direct)
+
+
+def _lecun_normal() -> nn.initializers.Initializer:
+    """flax's default Dense kernel init (`nn.initializers.lecun_normal()`), value for value,
+    deferrable by `init_batched` like `_orthogonal`."""
+    return _deferrable("lecun_normal", 1.0, nn.linear.default_kernel_init)
+
+
+def _lecun_scale(z: jax.Array, shape: Sequence[int], dtype: jnp.dtype) -> jax.Array:
+    # variance_scaling(1, "fan_in", "truncated_normal") of an (..., in, out) kernel
+    fan_in = int(np.prod(shape[:-1]))
+    std = jnp.sqrt(jnp.array(1.0 / fan_in, dtype)) / jnp.array(_TRUNCATED_NORMAL_STD, dtype)
+    return z.reshape(tuple(shape)) * std
 
 
 def _normal_shape(shape: Sequence[int]) -> tuple[int, int]:
@@ -82,12 +107,27 @@ def _orthogonalise(z: jax.Array, shape: Sequence[int], scale: float, dtype: jnp.
     return jnp.array(scale, dtype) * q.reshape(tuple(shape))
 
 
+# Per kind of deferred kernel: its flat standard draw, and how a cut of it becomes the kernel.
+_DRAWS: dict[str, tuple[Callable, Callable]] = {
+    "orthogonal": (
+        lambda k, n, d: jax.random.normal(k, (n,), d),
+        lambda z, shape, scale, d: _orthogonalise(z.reshape(_normal_shape(shape)), shape, scale,
+                                                  d),
+    ),
+    "lecun_normal": (
+        lambda k, n, d: jax.random.truncated_normal(k, -2, 2, (n,), d),
+        lambda z, shape, scale, d: _lecun_scale(z, shape, d),
+    ),
+}
+
+
 def init_batched(module: nn.Module, key: jax.Array, *args: Any) -> Any:
-    """`module.init(key, *args)`, value for value, with the normal draws of its orthogonal
-    kernels made in one vectorised call per dtype instead of one per layer: XLA compiles one
-    draw (threefry and the inverse error function) instead of one per kernel. A draw's value at
-    a flat index depends only on its key and that index, so the longest draw cut to each
-    kernel's size is that kernel's own draw."""
+    """`module.init(key, *args)`, value for value, with the random draws of its kernels (the
+    normal draws of orthogonal ones, the truncated normal of lecun_normal ones) made in one
+    vectorised call per kind and dtype instead of one per layer: XLA compiles one draw
+    (threefry and the inverse error function) instead of one per kernel. A draw's value at a
+    flat index depends only on its key and that index, so the longest draw cut to each kernel's
+    size is that kernel's own draw."""
     pending: list = []
     token = _DEFERRED.set(pending)
     try:
@@ -99,15 +139,14 @@ def init_batched(module: nn.Module, key: jax.Array, *args: Any) -> Any:
     kept = {id(x) for x in jax.tree.leaves(variables)}
     pending = [item for item in pending if id(item[0]) in kept]
     values: dict[int, jax.Array] = {}
-    for dtype in {item[4] for item in pending}:
-        group = [item for item in pending if item[4] == dtype]
-        longest = max(int(np.prod(_normal_shape(item[2]))) for item in group)
+    for kind, dtype in dict.fromkeys((item[3], item[5]) for item in pending):
+        draw, finish = _DRAWS[kind]
+        group = [item for item in pending if item[3] == kind and item[5] == dtype]
+        longest = max(int(np.prod(item[2])) for item in group)
         keys = jnp.stack([item[1] for item in group])
-        draws = jax.vmap(lambda k, d=dtype, n=longest: jax.random.normal(k, (n,), d))(keys)
-        for row, (placeholder, _, shape, scale, _) in zip(draws, group, strict=True):
-            n = _normal_shape(shape)
-            z = row[: n[0] * n[1]].reshape(n)
-            values[id(placeholder)] = _orthogonalise(z, shape, scale, dtype)
+        draws = jax.vmap(lambda k, d=dtype, n=longest, f=draw: f(k, n, d))(keys)
+        for row, (placeholder, _, shape, _, scale, _) in zip(draws, group, strict=True):
+            values[id(placeholder)] = finish(row[: int(np.prod(shape))], shape, scale, dtype)
     return jax.tree.map(lambda x: values.get(id(x), x), variables)
 
 
@@ -121,7 +160,7 @@ class MLP(nn.Module):
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         act = _activation(self.activation)
-        init = _orthogonal(np.sqrt(2.0)) if self.orthogonal_init else nn.linear.default_kernel_init
+        init = _orthogonal(np.sqrt(2.0)) if self.orthogonal_init else _lecun_normal()
         for width in self.widths:
             x = act(nn.Dense(width, kernel_init=init)(x))
         return x
@@ -140,10 +179,12 @@ class QNetwork(nn.Module):
     def __call__(self, obs: jax.Array) -> jax.Array:
         x = obs.astype(jnp.float32)
         n_logits = int(sum(self.nvec))
-        adv = nn.Dense(n_logits)(MLP(self.widths, self.activation, False)(x))
+        adv = nn.Dense(n_logits, kernel_init=_lecun_normal())(
+            MLP(self.widths, self.activation, False)(x))
         if not self.dueling:
             return adv
-        value = nn.Dense(len(self.nvec))(MLP(self.widths, self.activation, False)(x))
+        value = nn.Dense(len(self.nvec), kernel_init=_lecun_normal())(
+            MLP(self.widths, self.activation, False)(x))
         parts = []
         for i, (lo, hi) in enumerate(_slices(self.nvec)):
             a = adv[..., lo:hi]

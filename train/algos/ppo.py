@@ -247,6 +247,8 @@ def update_from_rollout(
         updates, opt_state = tx.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), metrics
 
+    # One shuffle per epoch, drawn in its loop iteration: measured faster on a CPU than drawing
+    # and gathering every epoch's minibatches before one scan (same values).
     def epoch(carry, key):
         perm = jax.random.permutation(key, n)
         mbs = jax.tree.map(lambda x: x[perm].reshape((n_mb, n // n_mb) + x.shape[1:]), flat)

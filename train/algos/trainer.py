@@ -94,19 +94,23 @@ def make_train(config: Any, env: FunctionalEnv, env_params: Any = None) -> Train
         return TrainerState(learner.init(net_key), envs.reset(env_key), run_key, zero, zero)
 
     def update_once(state: TrainerState, _: Any = None) -> tuple[TrainerState, dict]:
-        key, rollout_key, update_key = jax.random.split(state.key, 3)
+        key, rollout_key, reset_key, update_key = jax.random.split(state.key, 4)
 
-        def env_step(carry, key):
+        def env_step(carry, xs):
             batch, env_steps = carry
-            act_key, step_key = jax.random.split(key)
+            (act_key, step_key), resets = xs
             explore = learner.explore(state.learner, env_steps)
             action, extras = learner.act(learner.act_params(state.learner.params, explore),
                                          batch.obs, batch.mask, act_key)
-            batch, transition, stats = envs.step(step_key, batch, action)
+            batch, transition, stats = envs.step(step_key, batch, action, resets)
             return (batch, env_steps + config.num_envs), (transition, extras, stats)
 
+        # Every random draw the loop can do without the policy is made before it, vectorised:
+        # the keys of each step and the worlds' fresh starts.
+        keys = jax.random.split(rollout_key, (steps, 2))
         (batch, env_steps), (transition, extras, stats) = jax.lax.scan(
-            env_step, (state.env, state.env_steps), jax.random.split(rollout_key, steps))
+            env_step, (state.env, state.env_steps),
+            ((keys[:, 0], keys[:, 1]), envs.draw_resets(reset_key, steps)))
         learner_state, metrics = learner.update(state.learner, Batch(transition, extras),
                                                 update_key, state.env_steps, env_steps)
         state = TrainerState(learner_state, batch, key, state.update_step + 1, env_steps)

@@ -36,9 +36,11 @@ def tree_select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
 class EnvBatch:
     """`n_envs` copies of an environment stepped together, each reset when its episode ends.
 
-    With `max_resets_per_step=None` every world computes a reset each step and finished ones keep
-    it (cheap for small envs). With an int k, only finished worlds are reset, k at a time in a
-    `lax.while_loop` (for environments whose reset is expensive).
+    With `max_resets_per_step=None` every world has a fresh start ready each step and finished
+    ones take it (cheap for small envs); a rollout can draw all of its fresh starts at once
+    before it runs (`draw_resets`), one vectorised draw instead of one per step. With an int k,
+    only finished worlds are reset, k at a time in a `lax.while_loop` (for environments whose
+    reset is expensive).
     """
 
     def __init__(
@@ -83,11 +85,23 @@ class EnvBatch:
         zeros = jnp.zeros((self.n_envs,), jnp.float32)
         return EnvBatchState(state, obs, mask, zeros, jnp.zeros((self.n_envs,), jnp.int32))
 
-    def _reset_finished(self, key, done, state, obs, mask):
+    def draw_resets(self, key: jax.Array, steps: int) -> tuple[jax.Array, Any, jax.Array] | None:
+        """Fresh starts for `steps` steps of every world, (obs, state, mask) with leading axes
+        (steps, n_envs), drawn together; pass step t's slice to `step`. None when worlds reset
+        only as they finish (`max_resets_per_step`): those resets stay inside the step.
+
+        The random draws of a rollout's resets are then one vectorised call outside its loop,
+        not three small ones (two key splits and the reset's own draw) inside every step."""
+        if self.max_resets_per_step is not None:
+            return None
+        keys = jax.random.split(key, (steps, self.n_envs))
+        return jax.vmap(jax.vmap(self._reset_one))(keys)
+
+    def _reset_finished(self, key, done, state, obs, mask, resets=None):
         if self.max_resets_per_step is None:
-            new_obs, new_state, new_mask = jax.vmap(self._reset_one)(
-                jax.random.split(key, self.n_envs)
-            )
+            if resets is None:
+                resets = jax.vmap(self._reset_one)(jax.random.split(key, self.n_envs))
+            new_obs, new_state, new_mask = resets
             return (
                 tree_select(done, new_state, state),
                 tree_select(done, new_obs, obs),
@@ -114,14 +128,20 @@ class EnvBatch:
         return carry[1], carry[2], carry[3]
 
     def step(
-        self, key: jax.Array, batch: EnvBatchState, action: jax.Array
+        self, key: jax.Array, batch: EnvBatchState, action: jax.Array,
+        resets: tuple[jax.Array, Any, jax.Array] | None = None,
     ) -> tuple[EnvBatchState, Transition, dict[str, jax.Array]]:
         """Step every world; returns the new batch, the transition and finished-episode stats.
 
-        The stats dict has `done` (bool (n,)), `episode_return` and `episode_length` (the finished
-        episode's totals where done, 0 elsewhere).
+        `resets`: this step's fresh starts (one step of `draw_resets`), taken by the worlds that
+        finish; None draws them here from `key`. The stats dict has `done` (bool (n,)),
+        `episode_return` and `episode_length` (the finished episode's totals where done, 0
+        elsewhere).
         """
-        step_key, reset_key = jax.random.split(key)
+        if resets is None:
+            step_key, reset_key = jax.random.split(key)
+        else:
+            step_key, reset_key = key, None
         next_obs, state, reward, terminated, truncated, next_mask = jax.vmap(self._step_one)(
             jax.random.split(step_key, self.n_envs), batch.env_state, action
         )
@@ -145,7 +165,8 @@ class EnvBatch:
             "episode_return": jnp.where(done, ep_return, 0.0),
             "episode_length": jnp.where(done, ep_length, 0),
         }
-        state, obs, mask = self._reset_finished(reset_key, done, state, next_obs, next_mask)
+        state, obs, mask = self._reset_finished(reset_key, done, state, next_obs, next_mask,
+                                                resets)
         new_batch = EnvBatchState(
             env_state=state,
             obs=obs,

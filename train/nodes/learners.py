@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 from jaxbt.learning import action_nvec, action_space, is_multi, observation_size
 from jaxbt.nodes import LearningNode
-from train.algos import dqn, ppo
+from train.algos import dqn, networks, ppo
 from train.algos.learner import Batch, Learner, LearnerState
 from train.core import ActionSpec, Transition
 from train.nodes.rewards import RewardFn, TerminalFn
@@ -164,7 +164,7 @@ class BoundLearner:
     def init_params(self, key: jax.Array) -> Any:
         if self.learner.init_params is not None:
             return jax.tree.map(jnp.asarray, self.learner.init_params)
-        return self.network.init(key, jnp.zeros((self.obs_size,), jnp.float32))
+        return networks.init_batched(self.network, key, jnp.zeros((self.obs_size,), jnp.float32))
 
     def init(self, key: jax.Array) -> NodeState:
         params = self.init_params(key)
