@@ -97,6 +97,26 @@ def test_evaluation_params_say_how_each_node_acts():
         ex.evaluation_params(trainer, params, "predict", 0.0)
 
 
+def test_experiments_2_and_3_evaluate_at_experiment_1s_temperature():
+    """One rule reads every fighting experiment's DQN Q-values: a softmax at one tick of
+    Table 2's reward (Experiment 1's), not SB2's one reward unit."""
+    from train.nodes.trainer import make_tree_trainer
+    from train.thesis import exp2, rows
+    from train.thesis.arenas import exp2_worlds
+    from train.thesis.rewards import fight_reward
+
+    assert abs(fight_reward.step) == pytest.approx(ex.EXP1_TEMPERATURE)
+    assert ex.EXP1_TEMPERATURE != ex.PREDICT_TEMPERATURE
+    config = exp2.configurations(["DQN"])[0]
+    trainer = make_tree_trainer(rows.setup(config.build(), exp2_worlds(), config.nodes,
+                                           budget_of("tiny")))
+    params = trainer.init_params(jax.random.key(0))
+    tick = rows.tick_params(trainer, params, "predict")[exp2.CONTROL_NODE]
+    assert float(tick["temperature"]) == pytest.approx(ex.EXP1_TEMPERATURE)
+    assert "temperature" not in rows.tick_params(trainer, params, "as_trained")[
+        exp2.CONTROL_NODE]
+
+
 def _fake_result(config, rng):
     n = 7
     reward = rng.normal(100.0, 50.0, n)

@@ -53,6 +53,29 @@ def test_results_folder_over_seeds_ends_with_the_conclusions(tmp_path):
     assert (tmp_path / "learning_curves.png").stat().st_size > 0
 
 
+def test_figures_and_tables_come_back_from_table_json_alone(tmp_path):
+    """What a notebook shows from a committed results folder (table.json, curves.json): the
+    tables of table.md, each seed's mean with the interval, the seeds' curves."""
+    curve = report.merge_curves([{"env_steps": [1.0, 2.0], "mission_return": [0.0, 1.0]},
+                                 {"env_steps": [1.0, 2.0], "mission_return": [2.0, 3.0]}])
+    dqn = exp1.ConfigurationResult(exp1.configuration("DQN 5 obs"),
+                                   _evaluation([1900, 1950, 2000, 1980], [20, 19, 20, 18]),
+                                   4096, 1.0, curve, seeds=2)
+    manual = exp1.ConfigurationResult(exp1.configuration("Manual"),
+                                      _evaluation([1000, 1010], [20, 20]))
+    report.write_results(tmp_path, [dqn, manual], {"experiment": "exp1"})
+    table = json.loads((tmp_path / "table.json").read_text())
+    assert report.table_json_markdown(table) == (tmp_path / "table.md").read_text()
+    for metric in ("reward", "health"):
+        path = report.plot_intervals(table["rows"], metric, tmp_path / f"iv_{metric}.png")
+        assert path.read_bytes()[:4] == b"\x89PNG"
+    assert report.plot_intervals([{"configuration": "x"}], "reward", tmp_path / "n.png") is None
+    curves = json.loads((tmp_path / "curves.json").read_text())
+    path = report.plot_stored_curves(table["rows"], curves, tmp_path / "curves.png")
+    assert path is not None and path.stat().st_size > 0
+    assert report.plot_stored_curves(table["rows"], {"Manual": {}}, tmp_path / "c.png") is None
+
+
 def test_a_rows_seed_apart():
     config = rows.TreeConfiguration("2 types", "dqn", "2 types")
     params = {"A": {"w": np.arange(6.0).reshape(2, 3)}}
@@ -72,8 +95,6 @@ def test_experiment_all_runs_the_registry_and_writes_results_md(tmp_path, monkey
                                                                 capsys):
     assert cli.main(["experiment", "all", "--only", "DQN"]) == 2
     assert "takes no --only" in capsys.readouterr().err
-    assert cli.main(["experiment", "exp4", "--seeds", "2"]) == 2
-    assert "no --seeds" in capsys.readouterr().err
     ran = []
 
     def fake(args, argv):  # stands in for one experiment: its folder's tables

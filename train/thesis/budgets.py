@@ -25,12 +25,13 @@ class Budget:
     world), then `eval_episodes` evaluation missions (the thesis: 50). `eval_mode` is how a
     learned node acts in them: "predict" (the default, after Stable-Baselines 2's
     `predict(deterministic=False)`: DQN samples the softmax of its Q-values in reward units, at
-    `EXP1_TEMPERATURE` in Experiment 1 and `PREDICT_TEMPERATURE` elsewhere, PPO samples its
-    policy; SB2's own default for DQN is argmax, its early releases acted epsilon-greedily, and
-    the thesis does not say which it used: we sample because the 5 obs and continuous
-    observations hide whether attack is held, see the benchmark report), "as_trained" (DQN
-    epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a deterministic
-    policy can lock into a state it never leaves, and a 5 obs DQN policy does here: see README).
+    `EXP1_TEMPERATURE` (one tick's reward) in Experiments 1-3 and `PREDICT_TEMPERATURE`
+    elsewhere, PPO samples its policy; SB2's own default for DQN is argmax, its early releases
+    acted epsilon-greedily, and the thesis does not say which it used: we sample because the
+    5 obs and continuous observations hide whether attack is held, see the benchmark report),
+    "as_trained" (DQN epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a
+    deterministic policy can lock into a state it never leaves, and a 5 obs DQN policy does
+    here: see README).
     """
 
     total_steps: int = 2_000_000

@@ -154,6 +154,45 @@ def plot_boxes(results: Sequence[Any], metric: str, path: Path) -> Path:
     return save_figure(figure, path)
 
 
+def plot_intervals(rows: Sequence[Mapping[str, Any]], metric: str, path: Path) -> Path | None:
+    """From table.json's rows alone: per configuration each seed's mean (dots) and the mean
+    over seeds with its 95% interval (bar); None when no row has an interval."""
+    rows = [r for r in rows if metric in r.get("interval", {})]
+    if not rows:
+        return None
+    figure, ax = new_figure(max(6.0, 0.8 * len(rows)), 4.5)
+    for i, r in enumerate(rows):
+        iv = r["interval"][metric]
+        per_seed = np.asarray(r["per_seed"][metric], np.float64)
+        ax.plot(np.full(len(per_seed), i) + np.linspace(-0.15, 0.15, len(per_seed)), per_seed,
+                "o", color="0.6", markersize=4, label="one seed" if i == 0 else None)
+        ax.errorbar([i], [iv["mean"]], yerr=[[iv["mean"] - iv["low"]], [iv["high"] - iv["mean"]]],
+                    fmt="s", color="C0", capsize=6, label="mean, 95% interval" if i == 0 else None)
+    ax.set_xticks(range(len(rows)), [str(r["configuration"]) for r in rows], rotation=60,
+                  ha="right", fontsize=8)
+    ax.set_ylabel(_TITLES[metric])
+    ax.set_title(f"{_TITLES[metric]}: mean over missions, per seed and over seeds")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7)
+    return save_figure(figure, path)
+
+
+def plot_stored_curves(rows: Sequence[Mapping[str, Any]], curves: Mapping[str, Any],
+                       path: Path) -> Path | None:
+    """`plot_curves` from a results folder's table.json rows and curves.json (no runs)."""
+    kinds = {r["configuration"]: r.get("kind") for r in rows}
+    results = [SimpleNamespace(config=SimpleNamespace(name=n, kind=kinds.get(n)), curve=c)
+               for n, c in curves.items() if n in kinds]
+    return plot_curves(results, path)
+
+
+def table_json_markdown(table: Mapping[str, Any]) -> str:
+    """A table.json (its rows and conclusions) as table.md's tables, without the missions."""
+    rows = table["rows"]
+    return (table_markdown(rows, f"{table.get('experiment')}: evaluation over missions")
+            + seeds_markdown(rows) + conclusions_markdown(table.get("conclusions", [])))
+
+
 def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) -> dict[str, Path]:
     """Write table.md, table.json, episodes.json and the figures into `out`."""
     out = Path(out)
@@ -170,9 +209,8 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
     overrides = meta.get("overrides")
     if overrides is not None:
         note += f"Scenario `{meta.get('scenario')}` with overrides `{dict(overrides)}`.\n\n"
-    paths["table.md"].write_text(note + table_markdown(rows, f"{meta.get('experiment')}: "
-                                                             "evaluation over missions")
-                                 + seeds_markdown(rows) + conclusions_markdown(conclusions))
+    paths["table.md"].write_text(note + table_json_markdown({**meta, "rows": rows,
+                                                             "conclusions": conclusions}))
     episodes = {r.config.name: {m: np.asarray(getattr(r.evaluation, m)).tolist()
                                 for m in (*METRICS, "terminated")} for r in results}
     for r in results:
@@ -302,4 +340,5 @@ def resumed(out: Path, meta: Mapping[str, Any], names: Sequence[str], resume: bo
 
 __all__ = ["METRICS", "RESUME_IGNORES", "StoredResult", "curve_returns", "fight_row",
            "finished_rows", "merge_curves", "ordering_markdown", "plot_boxes", "plot_curves",
+           "plot_intervals", "plot_stored_curves", "table_json_markdown",
            "results_markdown", "resumed", "seeds_markdown", "table_markdown", "write_results"]

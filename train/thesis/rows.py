@@ -31,7 +31,13 @@ from train.nodes.seeds import (
 from train.nodes.trainer import TreeLearningSetup
 from train.thesis import report
 from train.thesis.budgets import Budget, ExperimentError
-from train.thesis.exp1 import as_seed_keys, dqn_algorithm, evaluation_params, seeds_curve
+from train.thesis.exp1 import (
+    EXP1_TEMPERATURE,
+    as_seed_keys,
+    dqn_algorithm,
+    evaluation_params,
+    seeds_curve,
+)
 from train.thesis.leaves import ENEMY_TYPES, compile_fight_tree
 from train.thesis.rewards import fight_reward
 
@@ -183,9 +189,18 @@ def setup(tree: Node, worlds, names: Sequence[str], budget: Budget,
                              config=budget.tree_config("dqn"), mission_reward=fight_reward)
 
 
+def tick_params(trainer, params: Mapping[str, Any], mode: str = "as_trained"
+                ) -> dict[str, Any]:
+    """How Experiments 2 and 3 evaluate trained nodes (`Budget.eval_mode`): as Experiment 1
+    does, mode "predict" sampling the DQN nodes' softmax at `EXP1_TEMPERATURE`, one tick of
+    Table 2's reward. These nodes learn that reward too, so the rule that reads their Q-values
+    is the same, in the same units, in every fighting experiment."""
+    return evaluation_params(trainer, params, mode, EXP1_TEMPERATURE)
+
+
 def evaluate(trainer_or_tree, params, worlds, n: int, key, typed: bool,
              mode: str = "as_trained") -> tuple[EvalResult, np.ndarray | None]:
-    """Evaluation (a trainer's nodes acting as `Budget.eval_mode` says, or a compiled tree);
+    """Evaluation (a trainer's nodes acting as `tick_params` says, or a compiled tree);
     with `typed`, `n` missions of each enemy type (and their types)."""
     if typed:
         n_types = int(worlds.static.n_mob_types)
@@ -195,7 +210,7 @@ def evaluate(trainer_or_tree, params, worlds, n: int, key, typed: bool,
         total, reset = n, None
     if hasattr(trainer_or_tree, "greedy_params"):
         res = evaluate_tree(trainer_or_tree.tree,
-                            evaluation_params(trainer_or_tree, params, mode), worlds,
+                            tick_params(trainer_or_tree, params, mode), worlds,
                             fight_reward, total, key, reset=reset)
     else:
         res = evaluate_tree(trainer_or_tree, params, worlds, fight_reward, total, key,
@@ -212,7 +227,7 @@ def evaluate_all(trainer, params, worlds, n: int, key, typed: bool, mode: str = 
         total, reset = n * n_types, rotation_reset(worlds)
     else:
         total, reset = n, None
-    tick = jax.vmap(lambda p: evaluation_params(trainer, p, mode))(params)
+    tick = jax.vmap(lambda p: tick_params(trainer, p, mode))(params)
     evaluations = evaluate_seeds(trainer.tree, tick, worlds, fight_reward, total, key,
                                  reset=reset)
     types = np.tile(rotation_types(total, n_types), len(evaluations)) if typed else None
@@ -281,5 +296,5 @@ def printer(progress: bool) -> Callable[[TreeResult], None]:
 __all__ = [
     "EXPERIMENT1_DQN", "NodeTraining", "TreeConfiguration", "TreeResult", "evaluate",
     "evaluate_all", "fixed_row", "policy_path", "printer", "save_policies", "select", "setup",
-    "train_row",
+    "tick_params", "train_row",
 ]
