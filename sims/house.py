@@ -226,26 +226,96 @@ def support_face(
     return jnp.where(ok, jnp.stack(support), -1).astype(jnp.int32), face, centre
 
 
+def footprint(params: Params, grid_shape: tuple[int, int, int]) -> tuple[jax.Array, jax.Array]:
+    """The blueprint's lowest and highest cells, (x, ground y, z) and (x, top y, z), i32 (3,)."""
+    cells = params.blueprint_cells
+    flat = jnp.maximum(cells, 0)
+    Y, Z = grid_shape[1], grid_shape[2]
+    xyz = jnp.stack([flat // (Y * Z), (flat // Z) % Y, flat % Z], axis=-1)
+    real = (cells >= 0)[:, None]
+    big = jnp.int32(1 << 20)
+    lo = jnp.min(jnp.where(real, xyz, big), axis=0)
+    hi = jnp.max(jnp.where(real, xyz, -big), axis=0)
+    return lo.astype(jnp.int32), hi.astype(jnp.int32)
+
+
+def rim_normal(cell: jax.Array, lo: jax.Array, hi: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The outward (dx, dz) of a cell on the footprint's rim (the x sides first), (0, 0) inside."""
+    x, z = cell[0], cell[2]
+    dx = jnp.where(x == lo[0], -1.0, jnp.where(x == hi[0], 1.0, 0.0))
+    dz = jnp.where(dx != 0, 0.0, jnp.where(z == lo[2], -1.0, jnp.where(z == hi[2], 1.0, 0.0)))
+    return dx, dz
+
+
+def door_cell(params: Params, grid_shape: tuple[int, int, int]) -> jax.Array:
+    """The blueprint's (first) door cell, i32 (3,); -1s when it has none."""
+    door = (params.blueprint_blocks == B.DOOR) & (params.blueprint_cells >= 0)
+    index = params.blueprint_cells[jnp.argmax(door)]
+    Y, Z = grid_shape[1], grid_shape[2]
+    cell = jnp.stack([index // (Y * Z), (index // Z) % Y, index % Z])
+    return jnp.where(jnp.any(door), cell, -1).astype(jnp.int32)
+
+
 def stand_point(params: Params, grid_shape: tuple[int, int, int], cell: jax.Array) -> jax.Array:
     """Where to stand (feet on the house's ground, (3,)) to place a block into blueprint `cell`
     with a clear view of its support face: `STAND_OFF` outside the footprint's rim for a rim
     cell (walls, the roof's edge: along a wall the blocks already placed hide the face), under
     the cell for an inner one (the roof's middle, placed from below)."""
-    cells = params.blueprint_cells
-    flat = jnp.maximum(cells, 0)
-    Y, Z = grid_shape[1], grid_shape[2]
-    xs, ys, zs = flat // (Y * Z), (flat // Z) % Y, flat % Z
-    real = cells >= 0
-    big = jnp.int32(1 << 20)
-    ground = jnp.min(jnp.where(real, ys, big))
-    lo_x, hi_x = jnp.min(jnp.where(real, xs, big)), jnp.max(jnp.where(real, xs, -big))
-    lo_z, hi_z = jnp.min(jnp.where(real, zs, big)), jnp.max(jnp.where(real, zs, -big))
-    x, z = cell[0], cell[2]
-    dx = jnp.where(x == lo_x, -1.0, jnp.where(x == hi_x, 1.0, 0.0))
-    dz = jnp.where(dx != 0, 0.0, jnp.where(z == lo_z, -1.0, jnp.where(z == hi_z, 1.0, 0.0)))
+    lo, hi = footprint(params, grid_shape)
+    dx, dz = rim_normal(cell, lo, hi)
     centre = cell.astype(jnp.float32) + 0.5
-    return jnp.stack([centre[0] + const.STAND_OFF * dx, ground.astype(jnp.float32),
+    return jnp.stack([centre[0] + const.STAND_OFF * dx, lo[1].astype(jnp.float32),
                       centre[2] + const.STAND_OFF * dz])
+
+
+DOOR_LANE = 0.2
+"""`route`: feet within this many blocks of the door's centre line walk through it (the door is
+1 wide, the agent 2 x AGENT_HALF_WIDTH, so it clears both posts)."""
+
+
+def _interior(p: jax.Array, lo: jax.Array, hi: jax.Array) -> jax.Array:
+    """Feet inside the walls (the footprint less its rim), horizontally."""
+    return ((p[0] >= lo[0] + 1) & (p[0] <= hi[0]) & (p[2] >= lo[2] + 1) & (p[2] <= hi[2]))
+
+
+def walls_closed(world: World, params: Params, grid_shape: tuple[int, int, int]) -> jax.Array:
+    """Every blueprint block of the ground layer is placed: the walls close the footprint but
+    for the door (before, a gap may be the shorter way in or out)."""
+    cells = params.blueprint_cells
+    Y, Z = grid_shape[1], grid_shape[2]
+    y = (jnp.maximum(cells, 0) // Z) % Y
+    lo, _ = footprint(params, grid_shape)
+    ground = (cells >= 0) & (y == lo[1])
+    return jnp.any(ground) & jnp.all(world.blueprint_done | ~ground)
+
+
+def route(pos: jax.Array, goal: jax.Array, lo: jax.Array, hi: jax.Array, door: jax.Array,
+          closed: jax.Array | bool = True) -> jax.Array:
+    """The point to walk to now on the way from feet `pos` to `goal` (both (3,)) around the
+    house with footprint `lo`..`hi` (`footprint`) and `door` cell (`door_cell`), once its walls
+    are `closed` (`walls_closed`): the goal itself when both lie on the same side of the walls
+    (or there is no door, or the walls are open), else through the door: to `STAND_OFF` in
+    front of it on the near side, then, once in its lane (`DOOR_LANE`), to the cell beyond it
+    on the far side."""
+    pos = jnp.asarray(pos, jnp.float32)
+    goal = jnp.asarray(goal, jnp.float32)
+    dx, dz = rim_normal(door, lo, hi)
+    centre = door.astype(jnp.float32) + 0.5
+    ground = lo[1].astype(jnp.float32)
+    outer = jnp.stack([centre[0] + const.STAND_OFF * dx, ground, centre[2] + const.STAND_OFF * dz])
+    inner = jnp.stack([centre[0] - dx, ground, centre[2] - dz])
+    along = (pos[0] - centre[0]) * dx + (pos[2] - centre[2]) * dz  # > 0: out of the wall
+    lateral = jnp.abs((pos[0] - centre[0]) * dz - (pos[2] - centre[2]) * dx)
+    in_lane = (lateral <= DOOR_LANE) & (along >= -1.0) & (along <= const.STAND_OFF + 0.5)
+    in_doorway = (lateral < 0.5) & (along >= -0.5) & (along <= 0.5 + const.AGENT_HALF_WIDTH)
+    agent_in, goal_in = _interior(pos, lo, hi), _interior(goal, lo, hi)
+    going_in = goal_in & ~agent_in
+    going_out = agent_in & ~goal_in
+    leaving = ~goal_in & ~agent_in & in_doorway  # in the door on the way out: step out first
+    point = jnp.where(going_in, jnp.where(in_lane, inner, outer),
+                      jnp.where(going_out, jnp.where(in_lane, outer, inner),
+                                jnp.where(leaving, outer, goal)))
+    return jnp.where((door[0] >= 0) & jnp.asarray(closed), point, goal)
 
 
 def _angles(src: jax.Array, dst: jax.Array, yaw: jax.Array, pitch: jax.Array):
@@ -303,6 +373,7 @@ def house_observations(
     aimed = hit.hit & (hit.index >= 0) & (hit.face > 0)
     fills = hit.cell + take(const.FACE_NORMALS, hit.face)  # the cell a place would fill
     found, d_dist, d_yaw, d_pitch, d_pos = _drops(world, origin)
+    stand = stand_point(params, grid.shape, cell)
     none3 = jnp.full((3,), -1, i32)
     out = {
         "agent_position": agent.pos.astype(f32),
@@ -316,7 +387,7 @@ def house_observations(
         "face_distance": jnp.where(has, face_dist, const.NO_DISTANCE).astype(f32),
         "face_yaw": jnp.where(has, face_yaw, 0.0).astype(f32),
         "face_pitch": jnp.where(has, face_pitch, 0.0).astype(f32),
-        "target_stand": jnp.where(has, stand_point(params, grid.shape, cell), 0.0).astype(f32),
+        "target_stand": jnp.where(has, stand, 0.0).astype(f32),
         "target_xz_distance": jnp.where(
             has, jnp.sqrt(dx * dx + dz * dz), const.NO_DISTANCE
         ).astype(f32),

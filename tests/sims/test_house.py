@@ -340,3 +340,75 @@ def test_stand_point_is_outside_the_rim_and_under_the_roofs_middle():
     assert float(stand(jnp.asarray([lo[0], ground, lo[2] + 2]))[0]) < lo[0]
     inner = np.asarray(stand(jnp.asarray([lo[0] + 2, hi[1], lo[2] + 2])))
     assert lo[0] < inner[0] < hi[0] + 1 and lo[2] < inner[2] < hi[2] + 1
+
+
+def test_route_goes_through_the_door_only_when_the_walls_stand_between():
+    params, static = scenario("house_building")
+    lo, hi = house.footprint(params, static.grid_shape)
+    door = house.door_cell(params, static.grid_shape)
+    cells = np.asarray([b[:3] for b in static.blueprint])
+    np.testing.assert_array_equal(np.asarray(lo), cells.min(0))
+    np.testing.assert_array_equal(np.asarray(hi), cells.max(0))
+    (d,) = [b[:3] for b in static.blueprint if b[3] == B.DOOR]
+    np.testing.assert_array_equal(np.asarray(door), d)
+    assert d[2] == lo[2]  # the door is in the -z wall: its outside is -z
+    route = jax.jit(house.route)
+    cx, cz, g = d[0] + 0.5, d[2] + 0.5, float(lo[1])
+    outer, inner = [cx, g, cz - const.STAND_OFF], [cx, g, cz + 1.0]
+    inside = [lo[0] + 1.5, g, lo[2] + 1.5]  # under the roof's first inner cell
+    outside = [lo[0] - 1.5, g, lo[2] + 0.5]  # a wall's stand point
+    far = [lo[0] - 6.0, g, lo[2] - 6.0]
+
+    def at(pos, goal):
+        return np.asarray(route(jnp.asarray(pos, jnp.float32), jnp.asarray(goal, jnp.float32),
+                                lo, hi, door)).tolist()
+
+    assert at(far, outside) == outside and at(inside, [lo[0] + 3.5, g, lo[2] + 3.5]) == [
+        lo[0] + 3.5, g, lo[2] + 3.5]  # same side: straight there
+    assert at(far, inside) == outer  # in: to the front of the door first,
+    assert at([cx + 0.1, g, cz - 1.5], inside) == inner  # then, in its lane, through it
+    assert at([cx + 0.4, g, cz - 1.5], inside) == outer  # (off the lane: line up first)
+    assert at(inside, outside) == inner  # out: to the door's inside,
+    assert at(inner, outside) == outer  # through it,
+    assert at([cx, g, cz], outside) == outer  # out of the doorway,
+    assert at([cx, g, cz - 1.0], outside) == outside  # then straight to the goal
+    open_walls = route(jnp.asarray(far, jnp.float32), jnp.asarray(inside, jnp.float32), lo, hi,
+                       door, False)  # walls not closed yet: a gap may be shorter
+    np.testing.assert_allclose(open_walls, inside)
+    nodoor = jnp.full((3,), -1, jnp.int32)
+    np.testing.assert_allclose(route(jnp.asarray(far), jnp.asarray(inside), lo, hi, nodoor),
+                               inside)
+
+
+def test_walking_the_route_enters_the_walled_house_where_walking_straight_stops():
+    """On the built walls: a walker heading for `route`'s point reaches a stand inside; one
+    heading straight for it stays outside against the wall."""
+    params, static = scenario("house_building", time_limit=10**6)
+    world = sims.reset(jax.random.key(0), params, static)
+    walls = len([b for b in static.blueprint if b[1] < static.blueprint[-1][1]])
+    world = jax.jit(house.built_up_to)(world, params, jnp.int32(walls))
+    assert bool(house.walls_closed(world, params, static.grid_shape))
+    assert not bool(house.walls_closed(jax.jit(house.built_up_to)(
+        sims.reset(jax.random.key(0), params, static), params, jnp.int32(walls // 2)),
+        params, static.grid_shape))  # the ground layer less its last block
+    lo, hi = house.footprint(params, static.grid_shape)
+    door = house.door_cell(params, static.grid_shape)
+    goal = jnp.asarray([lo[0] + 1.5, lo[1], lo[2] + 1.5], jnp.float32)
+
+    @jax.jit
+    def walk(world, routed):
+        def body(world, k):
+            pos = world.agent.pos
+            point = jnp.where(routed, house.route(pos, goal, lo, hi, door), goal)
+            yaw, _ = yaw_pitch_towards(pos, point)
+            del k
+            turn = jnp.clip(sims.physics.wrap_degrees(yaw - world.agent.yaw), -30.0, 30.0)
+            go = jnp.hypot(point[0] - pos[0], point[2] - pos[2]) > 0.3  # stop there
+            return sims.step(world, commands.make(forward=go.astype(jnp.int32), turn=turn),
+                             params), None
+        return jax.lax.scan(body, world, jax.random.split(jax.random.key(1), 600))[0]
+
+    def reached(routed):
+        p = np.asarray(walk(world, routed).agent.pos)
+        return float(np.hypot(p[0] - goal[0], p[2] - goal[2])) < 0.5
+    assert reached(True) and not reached(False)

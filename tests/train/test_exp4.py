@@ -3,6 +3,8 @@ learned tree's two nodes trained in one rollout."""
 
 from __future__ import annotations
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -293,3 +295,63 @@ def test_the_aim_shaping_pays_per_degree_closed_on_the_face(env):
     assert float(targeting_reward(base, turned, _trace())) == pytest.approx(-0.5)
     assert float(shaped_targeting_reward(turned, base, _trace())) == pytest.approx(
         -0.5 - aim * 3.0)
+
+
+def _eval(finished, steps, placed):
+    return exp4.HouseEval(np.asarray(finished, bool), np.asarray(steps, np.int64),
+                          np.asarray(placed, np.int64), np.zeros(len(steps), bool))
+
+
+def test_rows_over_seeds_give_per_seed_figures_intervals_and_the_conclusions(tmp_path):
+    """Manual once, Learned over two seeds: per-seed figures computed by hand, the pooled row,
+    and the thesis's three claims judged on made-up missions where each holds."""
+    manual = {"walls": [_eval([1, 1, 1], [100, 110, 120], [31, 31, 31])],
+              "roof": [_eval([0, 0, 0], [900, 900, 900], [31, 30, 31])]}
+    learned = {"walls": [_eval([1, 1, 0], [300, 500, 900], [31, 31, 10]),
+                         _eval([1, 1, 1], [400, 410, 420], [31, 31, 31])],
+               "roof": [_eval([1, 1, 1], [700, 800, 600], [56, 56, 56]),
+                        _eval([1, 1, 1], [650, 640, 630], [56, 56, 56])]}
+    rows = []
+    for house in exp4.HOUSES:
+        rows.append(exp4.house_row("Manual", house, manual[house]))
+        rows.append(exp4.house_row("Learned", house, learned[house]))
+    walls = rows[1]
+    assert walls["seeds"] == 2 and walls["missions"] == 3
+    assert walls["finished"] == pytest.approx(5 / 6)
+    assert walls["per_seed"]["finished"] == [pytest.approx(2 / 3, abs=1e-3), 1.0]
+    assert walls["per_seed"]["finished_steps"] == [400.0, 410.0]
+    assert walls["steps"]["mean"] == pytest.approx((300 + 500 + 400 + 410 + 420) / 5)
+    assert walls["interval"]["steps"]["mean"] == pytest.approx(np.mean([1700 / 3, 410]),
+                                                               abs=1e-3)
+    assert rows[2]["per_seed"]["finished_steps"] == [None]
+    exp4.write_results(tmp_path, rows, {"command": "jaxbt experiment exp4 --seeds 2"})
+    table = json.loads((tmp_path / "table.json").read_text())
+    verdicts = [c["verdict"] for c in table["conclusions"]]
+    assert verdicts == ["holds"] * 3
+    text = (tmp_path / "table.md").read_text()
+    assert "**Over seeds**" in text and "| Learned | walls | 2 |" in text and "holds" in text
+    assert "| Learned | walls | 6 | 0.83 |" in text  # every seed's missions
+
+
+def test_cli_passes_seeds_to_exp4_and_resume_keeps_a_finished_folder(tmp_path, monkeypatch,
+                                                                     capsys):
+    from train import cli
+
+    calls = []
+
+    def fake(out, budget, seed, missions, progress, command, max_steps, seeds):
+        calls.append((seed, seeds, max_steps))
+        rows = [exp4.house_row(c, h, [_eval([1], [10], [31])] * seeds)
+                for h in exp4.HOUSES for c in exp4.CONFIGURATIONS]
+        exp4.write_results(out, rows, {"seed": seed, "seeds": seeds,
+                                       "budget": budget.__dict__})
+        return rows
+
+    monkeypatch.setattr(exp4, "run_experiment", fake)
+    argv = ["experiment", "exp4", "--budget", "tiny", "--seeds", "2", "--out", str(tmp_path),
+            "--no-progress"]
+    assert cli.main(argv) == 0
+    assert calls == [(0, 2, exp4.EVAL_STEPS["tiny"])]
+    assert cli.main([*argv, "--resume"]) == 0 and len(calls) == 1  # finished: kept
+    assert "kept" in capsys.readouterr().out
+    assert cli.main([*argv, "--resume", "--seeds", "3"]) == 0 and len(calls) == 2  # not it

@@ -9,9 +9,16 @@ once, inside one tree.
 - `learning_setup(budget)`: both nodes trained in the same rollout, each with its own DQN
   (MLP 128-64-32), replay and optimiser (`train.nodes.trainer`);
 - `evaluate(tree, params, worlds, n, key)`: missions finished, steps, blocks placed, deaths;
-- `run_experiment(out)`: trains the learned tree once (on walls and roof), evaluates Manual and
-  Learned on the walls-only and the full house, and writes `table.md`, `table.json`,
-  `curves.json`, `learning_curves.png` (Figure 43) and `steps.png` (Figure 44) under `out`.
+  `evaluate_each` the same missions for each seed's parameters;
+- `run_experiment(out, seeds=N)`: trains the learned tree (on walls and roof; N seeds together,
+  `train.nodes.seeds`), evaluates Manual once and each Learned seed on the same missions of the
+  walls-only and the full house, and writes `table.md`, `table.json` (rows per seed and with
+  95% intervals, `train.thesis.stats`, and the thesis's claims judged on them,
+  `conclusions.CLAIMS["exp4"]`), `curves.json`, `learning_curves.png` (Figure 43) and
+  `steps.png` (Figure 44) under `out`.
+
+Departures from the thesis: Targeting learns from Table 7's row plus an aim shaping term;
+training missions start part-way through the house (`house_worlds`).
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Mapping
+from collections.abc import Sequence as SequenceT
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -32,9 +40,17 @@ from sims import commands
 from train.algos.dqn import DQNConfig
 from train.envs.worlds import SimWorlds
 from train.nodes.learners import NodeLearner
-from train.nodes.trainer import TreeLearningSetup, TreeTrainer, train_tree
+from train.nodes.seeds import split_keys, take_seed, train_seeds
+from train.nodes.trainer import TreeLearningSetup, TreeTrainer
 from train.thesis.budgets import Budget, ExperimentError, budget_of
-from train.thesis.exp1 import dqn_algorithm, evaluation_params
+from train.thesis.conclusions import conclusions_markdown, judge
+from train.thesis.exp1 import (
+    PREDICT_TEMPERATURE,
+    as_seed_keys,
+    dqn_algorithm,
+    evaluation_params,
+    experiment_keys,
+)
 from train.thesis.house_leaves import (
     AIM,
     GOAL,
@@ -44,14 +60,19 @@ from train.thesis.house_leaves import (
     manual_move,
 )
 from train.thesis.house_worlds import HOUSES, training_worlds, worlds
+from train.thesis.report import merge_curves
 from train.thesis.rewards import movement_reward, shaped_targeting_reward
 from train.thesis.spaces import house_actions as node_actions
 from train.thesis.spaces import movement_observation, targeting_observation
+from train.thesis.stats import LEVEL, METHOD, Interval, row_statistics
 
 MOVEMENT, TARGETING = "Movement", "Targeting"
 CONFIGURATIONS = ("Manual", "Learned")
 MISSIONS = 25
 """Table 8's evaluation missions per configuration and house."""
+
+EVAL_TEMPERATURE = PREDICT_TEMPERATURE
+"""The DQN nodes' softmax temperature in evaluation (`Budget.eval_mode` "predict")."""
 
 EVAL_STEPS = {"full": 30_000, "quick": 12_000, "demo": 12_000, "tiny": 300}
 """The longest evaluation mission per budget (the scenario's own limit for 'full')."""
@@ -221,11 +242,55 @@ def make_house_evaluator(tree: CompiledTree, env: SimWorlds, n: int, max_steps: 
 def evaluate(tree: CompiledTree, params: Any, env: SimWorlds, n: int, key: jax.Array,
              max_steps: int | None = None) -> HouseEval:
     """Play n missions of `tree` in parallel (each ends when built, dead or at the limit)."""
+    return evaluate_each(tree, [params], env, n, key, max_steps)[0]
+
+
+def evaluate_each(tree: CompiledTree, params: SequenceT[Any], env: SimWorlds, n: int,
+                  key: jax.Array, max_steps: int | None = None) -> list[HouseEval]:
+    """`evaluate` of each seed's tick parameters on the same n missions (one key), with one
+    compiled evaluator run seed after seed (as `train.nodes.seeds.evaluate_seeds` does for the
+    fight experiments), so each seed's result is what evaluating it alone gives."""
     limit = int(env.time_limit if max_steps is None else max_steps)
-    built, steps, placed, died = jax.device_get(
-        make_house_evaluator(tree, env, n, limit)(params, key))
-    return HouseEval(np.asarray(built, bool), np.asarray(steps, np.int64),
-                     np.asarray(placed, np.int64), np.asarray(died, bool))
+    run = make_house_evaluator(tree, env, n, limit)
+    out = []
+    for p in params:
+        built, steps, placed, died = jax.device_get(run(p, key))
+        out.append(HouseEval(np.asarray(built, bool), np.asarray(steps, np.int64),
+                             np.asarray(placed, np.int64), np.asarray(died, bool)))
+    return out
+
+
+def pool(evals: SequenceT[HouseEval]) -> HouseEval:
+    """Per-seed evaluations as one, seed-major."""
+    return HouseEval(*(np.concatenate([np.asarray(getattr(e, f)) for e in evals])
+                       for f in HouseEval._fields))
+
+
+def house_row(configuration: str, house: str, evals: SequenceT[HouseEval]) -> dict[str, Any]:
+    """table.json's row of one configuration and house over its seeds' missions (pooled,
+    seed-major): Table 8's figures, then per seed and with intervals (`stats.row_statistics`:
+    "finished", "steps" per mission, a mission not finished counting the limit, and
+    "blocks_placed"), and each seed's mean steps of its finished missions."""
+    pooled = pool(evals)
+    row = {"configuration": configuration, "house": house, **pooled.summary(),
+           "missions": len(evals[0].finished)}
+    row.update(row_statistics({"finished": pooled.finished.astype(np.float64),
+                               "steps": pooled.steps, "blocks_placed": pooled.blocks_placed},
+                              pooled.finished, len(evals)))
+    row["per_seed"]["finished_steps"] = [
+        round(float(np.mean(e.steps[e.finished])), 1) if e.finished.any() else None
+        for e in evals]
+    return row
+
+
+def row_name(row: Mapping[str, Any]) -> str:
+    """A row's name in the conclusions (`conclusions.CLAIMS["exp4"]`): "Learned roof"."""
+    return f"{row['configuration']} {row['house']}"
+
+
+def exp4_conclusions(rows: SequenceT[Mapping[str, Any]]) -> list[dict[str, str]]:
+    """The thesis's Experiment 4 claims judged on the rows' intervals."""
+    return judge("exp4", [{**r, "configuration": row_name(r)} for r in rows if "interval" in r])
 
 
 # ---------------------------------------------------------------- running
@@ -233,13 +298,25 @@ def evaluate(tree: CompiledTree, params: Any, env: SimWorlds, n: int, key: jax.A
 
 @dataclass
 class Trained:
-    """The learned tree after training: trainer, parameters, curves and time."""
+    """The learned tree after training: trainer, the first seed's parameters (what a one-seed
+    run gives), curves (merged over seeds) and time; `all_params` every seed's parameters with
+    a leading seed axis (`train.nodes.seeds`), `seeds` their number."""
 
     trainer: TreeTrainer
     params: dict[str, Any]
-    curves: dict[str, dict[str, list[float]]]
+    curves: dict[str, dict[str, Any]]
     steps: int
     seconds: float
+    all_params: dict[str, Any] | None = None
+    seeds: int = 1
+
+    def seed_params(self, index: int) -> dict[str, Any]:
+        """Seed `index`'s parameters by node."""
+        if self.all_params is None:
+            if index != 0:
+                raise ExperimentError(f"seed {index} of a one-seed run")
+            return self.params
+        return take_seed(self.all_params, index)
 
 
 def curves_of(history: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[float]]]:
@@ -255,49 +332,92 @@ def curves_of(history: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[flo
     return out
 
 
+def seeds_curves(histories: SequenceT[Mapping[str, np.ndarray]]) -> dict[str, dict[str, Any]]:
+    """`curves_of` each seed's history, merged per node (`report.merge_curves`: the mean over
+    seeds, and "per_seed")."""
+    per_seed = [curves_of(h) for h in histories]
+    out = {}
+    for name in (MOVEMENT, TARGETING):
+        mine = [{"env_steps": c[name]["env_steps"], "mission_return": c[name]["episode_return"]}
+                for c in per_seed if name in c]
+        merged = merge_curves(mine)
+        if merged:
+            merged["episode_return"] = merged.pop("mission_return")
+            out[name] = merged
+    return out
+
+
 def train(budget: str | Budget, key: jax.Array, log_dir: str | Path | None = None,
           progress: bool = True) -> Trained:
-    """Train both nodes of the learned tree at once (walls and roof, random layouts)."""
+    """Train both nodes of the learned tree at once (walls and roof, random layouts). `key` is
+    one key or stacked seed keys (`exp1.experiment_keys`): the seeds train together."""
     setup = learning_setup(budget)
     start = time.perf_counter()
-    result = train_tree(setup, key, log_dir=log_dir, progress=progress)
+    result = train_seeds(setup, as_seed_keys(key), log_dir=log_dir, progress=progress)
     jax.block_until_ready(result.params)
-    return Trained(result.trainer, result.params, curves_of(result.history),
-                   int(result.state.env_steps), time.perf_counter() - start)
+    return Trained(result.trainer, result.seed_params(0), seeds_curves(result.histories),
+                   int(result.state.env_steps[0]), time.perf_counter() - start,
+                   result.params, result.seeds)
 
 
 def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
-             mode: str = "predict") -> tuple[CompiledTree, Any]:
-    """The compiled tree and tick parameters of a configuration (Learned acts as `mode`
-    says: `Budget.eval_mode`)."""
+             mode: str = "predict", seed: int = 0) -> tuple[CompiledTree, Any]:
+    """The compiled tree and tick parameters of a configuration (Learned's seed `seed`, acting
+    as `mode` says: `Budget.eval_mode`, DQN at `EVAL_TEMPERATURE`)."""
     if configuration == "Manual":
         return compile_house(manual_tree(), env), {}
     if trained is None:
         raise ExperimentError("the Learned configuration needs a trained tree")
     policies = dict(trained.trainer.tree.policies)
     return compile_house(learned_tree(), env, policies), evaluation_params(
-        trained.trainer, trained.params, mode)
+        trained.trainer, trained.seed_params(seed), mode, EVAL_TEMPERATURE)
 
 
 def table_markdown(rows: list[dict[str, Any]]) -> str:
-    """Table 8's layout with the finished fraction, blocks placed and deaths."""
+    """Table 8's layout with the finished fraction, blocks placed and deaths (over every
+    seed's missions)."""
     def f(x):
         return "-" if x is None else f"{x:.1f}"
     lines = ["| Configuration | House | Missions | Finished | Steps max | Steps min | Steps mean "
              "| Blocks placed mean | Deaths |", "|" + "---|" * 9]
     for r in rows:
         s, b = r["steps"], r["blocks_placed"]
-        lines.append(f"| {r['configuration']} | {r['house']} | {r['missions']} | "
+        missions = r["missions"] * r.get("seeds", 1)
+        lines.append(f"| {r['configuration']} | {r['house']} | {missions} | "
                      f"{r['finished']:.2f} | {f(s['max'])} | {f(s['min'])} | {f(s['mean'])} | "
                      f"{f(b['mean'])} | {r['deaths']} |")
+    return "\n".join(lines) + "\n"
+
+
+def seeds_markdown(rows: SequenceT[Mapping[str, Any]]) -> str:
+    """Per row: seeds, finished fraction and steps per mission (unfinished: the limit) with
+    their 95% intervals, and per seed the finished fraction and mean steps of finished
+    missions."""
+    rows = [r for r in rows if "interval" in r]
+    if not rows:
+        return ""
+    lines = ["", f"**Over seeds** ({METHOD}, {int(LEVEL * 100)}% intervals)", "",
+             "| Configuration | House | Seeds | Finished [95% CI] | Steps per mission [95% CI] "
+             "| Finished per seed | Steps of finished missions per seed |", "|" + "---|" * 7]
+    for r in rows:
+        iv, ps = r["interval"], r["per_seed"]
+        lines.append(
+            f"| {r['configuration']} | {r['house']} | {r['seeds']} | "
+            f"{Interval(**iv['finished']).text(2)} | {Interval(**iv['steps']).text(0)} | "
+            + ", ".join(f"{x:.2f}" for x in ps["finished"]) + " | "
+            + ", ".join("-" if x is None else f"{x:.0f}" for x in ps["finished_steps"]) + " |")
     return "\n".join(lines) + "\n"
 
 
 def write_results(out: Path, rows: list[dict[str, Any]], meta: Mapping[str, Any],
                   curves: Mapping[str, Any] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table.md").write_text("**Experiment 4 (Table 8)**\n\n" + table_markdown(rows))
-    (out / "table.json").write_text(json.dumps({"meta": dict(meta), "rows": rows}, indent=1))
+    conclusions = exp4_conclusions(rows)
+    note = f"Made by `{meta['command']}`.\n\n" if meta.get("command") else ""
+    (out / "table.md").write_text(note + "**Experiment 4 (Table 8)**\n\n" + table_markdown(rows)
+                                  + seeds_markdown(rows) + conclusions_markdown(conclusions))
+    (out / "table.json").write_text(json.dumps({"meta": dict(meta), "rows": rows,
+                                                "conclusions": conclusions}, indent=1))
     if curves:
         (out / "curves.json").write_text(json.dumps(curves))
         plot_curves(curves, out / "learning_curves.png")
@@ -333,17 +453,20 @@ def plot_curves(curves: Mapping[str, Any], path: Path) -> Path:
 
 def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int = 0,
                    missions: int = MISSIONS, progress: bool = True,
-                   command: str | None = None, max_steps: int | None = None
+                   command: str | None = None, max_steps: int | None = None, seeds: int = 1
                    ) -> list[dict[str, Any]]:
-    """Train the learned tree, evaluate Manual and Learned on both houses (missions capped at
+    """Train the learned tree (`seeds` seeds, `seed`, `seed + 1`, ..., together), evaluate
+    Manual (once) and each seed of Learned on the same missions of both houses (capped at
     `max_steps`, default `EVAL_STEPS` of a named budget), write the folder."""
     if max_steps is None:
         max_steps = EVAL_STEPS.get(budget if isinstance(budget, str) else "full", 30_000)
     budget = budget_of(budget)
     out = Path(out_dir)
     meta = {"experiment": "exp4", "scenario": "house_building", "budget": budget.__dict__,
-            "seed": seed, "eval_max_steps": max_steps, "command": command}
-    k_train, k_eval = jax.random.split(jax.random.key(seed))
+            "seed": seed, "seeds": seeds, "eval_max_steps": max_steps,
+            "eval_temperature": EVAL_TEMPERATURE, "command": command}
+    keys = split_keys(experiment_keys(seed, seeds), 2)
+    k_train, k_eval = keys[:, 0], keys[0, 1]
     trained = train(budget, k_train, out / "logs", progress)
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
@@ -351,19 +474,27 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     for house in HOUSES:
         env = worlds(house)
         for name in CONFIGURATIONS:
-            tree, params = tree_for(name, trained, env, budget.eval_mode)
-            result = evaluate(tree, params, env, missions, k_eval, max_steps)
-            rows.append({"configuration": name, "house": house, **result.summary()})
+            if name == "Manual":
+                tree, params = tree_for(name, trained, env, budget.eval_mode)
+                tick = [params]
+            else:
+                tree, _ = tree_for(name, trained, env, budget.eval_mode)
+                tick = [tree_for(name, trained, env, budget.eval_mode, i)[1]
+                        for i in range(trained.seeds)]
+            rows.append(house_row(name, house,
+                                  evaluate_each(tree, tick, env, missions, k_eval, max_steps)))
             write_results(out, rows, meta, trained.curves)
             r = rows[-1]
-            print(f"{name:>8} {house:>5}: finished {r['finished']:.2f}  steps "
-                  f"{r['steps']['mean']}  blocks {r['blocks_placed']['mean']:.1f}  deaths "
-                  f"{r['deaths']}", flush=True)
+            print(f"{name:>8} {house:>5}: finished {r['finished']:.2f} (per seed "
+                  f"{r['per_seed']['finished']})  steps {r['steps']['mean']}  blocks "
+                  f"{r['blocks_placed']['mean']:.1f}  deaths {r['deaths']}", flush=True)
     return rows
 
 
 __all__ = [
-    "CONFIGURATIONS", "EVAL_STEPS", "HOUSES", "MISSIONS", "MOVEMENT", "TARGETING", "HouseEval",
+    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "evaluate_each", "exp4_conclusions",
+    "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
+    "MOVEMENT", "TARGETING", "HouseEval",
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
     "learning_setup", "make_house_evaluator", "manual_tree", "movement_node", "place", "plan",
     "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train", "tree_for",
