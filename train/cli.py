@@ -203,10 +203,14 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
 
     if args.name == "all":
         return cmd_experiment_all(args, argv)
+    if args.seeds is None and args.name != "appendix_a":
+        args.seeds = 1
     if args.name in ("exp2", "exp3"):
         return cmd_experiment23(args, argv)
     if args.name == "exp4":
         return cmd_experiment4(args, argv)
+    if args.name == "appendix_a":
+        return cmd_appendix_a(args, argv)
     budget = _budget(args, "full")
     out = _output_folder(args.out if args.out else Path("results") / args.name)
     configs = args.only.split(",") if args.only else None
@@ -220,7 +224,7 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     return 0
 
 
-ALL_EXPERIMENTS: tuple[str, ...] = ("exp1", "exp2", "exp3")
+ALL_EXPERIMENTS: tuple[str, ...] = ("exp1", "exp2", "exp3", "exp4")
 """What `jaxbt experiment all` runs, in order (an experiment joins once it takes --seeds)."""
 
 
@@ -249,16 +253,24 @@ def cmd_experiment4(args: argparse.Namespace, argv: Sequence[str] | None) -> int
     """Experiment 4 (`train.thesis.exp4`): Manual and Learned on the walls and the full house."""
     from train.thesis import exp4
 
-    if args.only or args.resume or args.checkpoint:
-        raise CommandError("exp4 takes no --only, --resume or --checkpoint")
-    if args.seeds != 1:
-        raise CommandError("exp4 takes no --seeds yet")
+    if args.only or args.checkpoint:
+        raise CommandError("exp4 takes no --only or --checkpoint")
     budget = _budget(args, "full")
     name = "quick" if args.quick else (args.budget or "full")
     out = _output_folder(args.out if args.out else Path("results") / "exp4")
+    done = out / "table.json"
+    if args.resume and done.exists():  # exp4 resumes whole: a finished folder is kept
+        table = json.loads(done.read_text())
+        meta = table.get("meta", {})
+        if (len(table.get("rows", [])) == len(exp4.HOUSES) * len(exp4.CONFIGURATIONS)
+                and meta.get("seed") == args.seed and meta.get("seeds", 1) == args.seeds
+                and meta.get("budget") == budget.__dict__):
+            print(f"exp4: {done} is finished; kept (--resume)")
+            print(exp4.table_markdown(table["rows"]))
+            return 0
     rows = exp4.run_experiment(out, budget, args.seed, args.episodes or exp4.MISSIONS,
                                progress=not args.no_progress, command=_command_line(argv),
-                               max_steps=exp4.EVAL_STEPS[name])
+                               max_steps=exp4.EVAL_STEPS.get(name), seeds=args.seeds)
     print()
     print(exp4.table_markdown(rows))
     print(f"results: {out}/ (table.md, table.json, curves.json, learning_curves.png)")
@@ -316,6 +328,27 @@ def cmd_eval(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     _print_table([row])
     if args.json:
         print(json.dumps(row))
+    return 0
+
+
+def cmd_appendix_a(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
+    """Appendix A (`train.thesis.appendix_a`): *GatherOrBuild over learned sub-trees, three
+    training regimes side by side on the same seeds."""
+    from train.thesis import appendix_a, exp4
+
+    if args.only or args.checkpoint:
+        raise CommandError("appendix_a takes no --only or --checkpoint")
+    budget = _budget(args, "quick")
+    name = "quick" if args.quick else (args.budget or "quick")
+    out = _output_folder(args.out if args.out else Path("results") / "appendix_a")
+    seeds = appendix_a.SEEDS if args.seeds is None else args.seeds
+    appendix_a.run_experiment(out, budget, seeds, args.seed,
+                              missions=args.episodes or appendix_a.MISSIONS,
+                              progress=not args.no_progress, command=_command_line(argv),
+                              max_steps=exp4.EVAL_STEPS.get(name))
+    print()
+    print((out / "table.md").read_text())
+    print(f"results: {out}/ (table.md, table.json, curves.json, learning_curves.png)")
     return 0
 
 
@@ -396,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_train)
 
     p = sub.add_parser("experiment", help="run every configuration of an experiment")
-    p.add_argument("name", choices=("exp1", "exp2", "exp3", "exp4", "all"),
+    p.add_argument("name", choices=("exp1", "exp2", "exp3", "exp4", "appendix_a", "all"),
                    help="an experiment, or all of them (writes --results-md)")
     p.add_argument("--checkpoint", default=None,
                    help="exp2: the Experiment 1 'DQN 8 move stop' policy to reuse (trained "
@@ -404,9 +437,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="results folder (results/<name>)")
     p.add_argument("--quick", action="store_true", help="the quick budget")
     p.add_argument("--only", default=None, help="comma-separated configuration names")
-    p.add_argument("--seeds", type=_positive, default=1,
-                   help="seeds per learned row, trained together (--seed, --seed + 1, ...); "
-                        "tables give the mean over seeds with a 95%% interval")
+    p.add_argument("--seeds", type=_positive, default=None,
+                   help="seeds per learned row, trained together (--seed, --seed + 1, ...; "
+                        "default 1, appendix_a 3); tables give the mean over seeds with a "
+                        "95%% interval")
     p.add_argument("--results-md", default="docs/results.md",
                    help="experiment all: where the tables and conclusions go")
     _budget_options(p, "full")

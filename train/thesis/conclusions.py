@@ -188,8 +188,26 @@ CLAIMS: dict[str, tuple[Claim, ...]] = {
               every(*(Above("Combined", n, lower=True) for n in ("2 types", "3 types",
                                                                  "Observation")))),
     ),
+    "exp4": (  # rows named "<configuration> <house>" (exp4.row_name)
+        Claim("The manual agent builds the walls-only house but fails the house with its roof "
+              "(Manual's finished fraction higher on the walls than with the roof)",
+              "7, Table 8", Above("Manual walls", "Manual roof", "finished")),
+        Claim("With the roof, only the learned agent finishes (Learned above Manual, finished "
+              "fraction, roof)", "7, Table 8", Above("Learned roof", "Manual roof", "finished")),
+        Claim("On the walls the learned agent is slower than the manual one (Learned's steps "
+              "per mission above Manual's, an unfinished mission counting the limit)",
+              "7, Table 8", Above("Learned walls", "Manual walls", "steps")),
+    ),
+    "appendix_a": (  # rows named by regime (appendix_a.REGIMES)
+        Claim("Nested learning nodes do not learn when trained at the same time, but do when "
+              "the lower nodes are trained first (staged above together_tick, missions "
+              "finished)", "8, Appendix A, Q6", Above("staged", "together_tick", "finished")),
+        Claim("The options framework can deal with learning nodes nested in the sub-trees of "
+              "a learning node (together_option above together_tick, missions finished)",
+              "8, Q6", Above("together_option", "together_tick", "finished")),
+    ),
 }
-"""Each experiment's claims, in the order the thesis makes them (exp4 / appendix_a: add a key)."""
+"""Each experiment's claims, in the order the thesis makes them."""
 
 
 def judge(experiment: str, rows: Sequence[Mapping[str, Any]],

@@ -115,10 +115,13 @@ def movement_goal(obs) -> jax.Array:
     point (`move to stand`)."""
     short = ~_enough(obs) | ((obs["inventory"][obs["target_block"]] < 1)
                              & ~can_craft(obs["inventory"], _recipe(obs)))
-    drop = log_drop_reachable(obs)
+    return jnp.where(short, gather_goal(obs), obs["target_stand"])
+
+
+def gather_goal(obs) -> jax.Array:
+    """Where Gather heads: the log drop lying near, else the nearest log."""
     log = cell_centre(obs["nearest_log_cell"])
-    goal = jnp.where(drop, obs["drop_position"][Item.LOG], log)
-    return jnp.where(short, goal, obs["target_stand"])
+    return jnp.where(log_drop_reachable(obs), obs["drop_position"][Item.LOG], log)
 
 
 def goal_distance(obs, point: jax.Array) -> jax.Array:
@@ -291,8 +294,8 @@ def manual_aim() -> Action:
 __all__ = [
     "AIM", "AIMING", "CLOSE", "DOOR_PLANKS", "FORGET_LOG", "GOAL", "HANDOVER", "LOG",
     "LOG_PLANKS", "LOOKING_DOWN", "MINE_FEET_PITCH", "STRAY", "TARGETING_RANGE", "blackboard",
-    "body_overlaps_target", "can_step_up", "at_stand", "cell_centre", "goal_distance",
-    "head_blocked", "house_actions", "house_conditions", "manual_aim", "manual_move",
-    "movement_goal", "placeable_aimed", "planks_held", "planks_needed", "stand_distance",
-    "targeting_keeps",
+    "body_overlaps_target", "can_step_up", "at_stand", "cell_centre", "gather_goal",
+    "goal_distance", "head_blocked", "house_actions", "house_conditions", "manual_aim",
+    "manual_move", "movement_goal", "placeable_aimed", "planks_held", "planks_needed",
+    "stand_distance", "targeting_keeps",
 ]
