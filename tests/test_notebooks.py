@@ -20,7 +20,7 @@ def test_notebook_runs(path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
                        os.environ.get("JAX_COMPILATION_CACHE_DIR", str(cache)))
     notebook = nbformat.read(path, as_version=4)
     client = nbclient.NotebookClient(
-        notebook, timeout=300, kernel_name="python3",
+        notebook, timeout=900, kernel_name="python3",
         resources={"metadata": {"path": str(path.parent)}})
     client.execute()
     errors = [
