@@ -31,7 +31,8 @@ def test_merge_curves_takes_the_union_of_steps():
     assert report.merge_curves([a]) == a and report.merge_curves([]) == {}
 
 
-def test_results_folder_over_seeds_ends_with_the_conclusions(tmp_path):
+def _two_rows():
+    """A 2-seed DQN 5 obs row (2 missions a seed) and a Manual row, with a merged curve."""
     curve = report.merge_curves([{"env_steps": [1.0, 2.0], "mission_return": [0.0, 1.0]},
                                  {"env_steps": [1.0, 2.0], "mission_return": [2.0, 3.0]}])
     dqn = exp1.ConfigurationResult(exp1.configuration("DQN 5 obs"),
@@ -39,6 +40,11 @@ def test_results_folder_over_seeds_ends_with_the_conclusions(tmp_path):
                                    4096, 1.0, curve, seeds=2)
     manual = exp1.ConfigurationResult(exp1.configuration("Manual"),
                                       _evaluation([1000, 1010], [20, 20]))
+    return dqn, manual
+
+
+def test_results_folder_over_seeds_ends_with_the_conclusions(tmp_path):
+    dqn, manual = _two_rows()
     report.write_results(tmp_path, [dqn, manual], {"experiment": "exp1", "command": "x"})
     table = json.loads((tmp_path / "table.json").read_text())
     row = table["rows"][0]
@@ -56,13 +62,7 @@ def test_results_folder_over_seeds_ends_with_the_conclusions(tmp_path):
 def test_figures_and_tables_come_back_from_table_json_alone(tmp_path):
     """What a notebook shows from a committed results folder (table.json, curves.json): the
     tables of table.md, each seed's mean with the interval, the seeds' curves."""
-    curve = report.merge_curves([{"env_steps": [1.0, 2.0], "mission_return": [0.0, 1.0]},
-                                 {"env_steps": [1.0, 2.0], "mission_return": [2.0, 3.0]}])
-    dqn = exp1.ConfigurationResult(exp1.configuration("DQN 5 obs"),
-                                   _evaluation([1900, 1950, 2000, 1980], [20, 19, 20, 18]),
-                                   4096, 1.0, curve, seeds=2)
-    manual = exp1.ConfigurationResult(exp1.configuration("Manual"),
-                                      _evaluation([1000, 1010], [20, 20]))
+    dqn, manual = _two_rows()
     report.write_results(tmp_path, [dqn, manual], {"experiment": "exp1"})
     table = json.loads((tmp_path / "table.json").read_text())
     assert report.table_json_markdown(table) == (tmp_path / "table.md").read_text()
