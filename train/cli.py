@@ -224,7 +224,7 @@ def cmd_experiment(args: argparse.Namespace, argv: Sequence[str] | None) -> int:
     return 0
 
 
-ALL_EXPERIMENTS: tuple[str, ...] = ("exp1", "exp2", "exp3", "exp4")
+ALL_EXPERIMENTS: tuple[str, ...] = ("exp1", "exp2", "exp3", "exp4", "appendix_a")
 """What `jaxbt experiment all` runs, in order (an experiment joins once it takes --seeds)."""
 
 
