@@ -6,7 +6,9 @@ Both sides train Experiment 1's "DQN 5 obs" tree (`train.thesis.exp1.learning_se
 same worlds per seed: one is the plain `TreeTrainer.update`, the other `SeedTrainer(trainer, N)`
 (`train.nodes.seeds`). After compiling and warming both, rounds alternate A and B, each timing
 `--calls` jitted update calls (a call is `updates_per_call` rollout chunks with their learning
-updates), so a shared machine's load falls on both alike. Prints the medians with their spread
+updates), so a shared machine's load falls on both alike. A third program, one seed with N times
+the worlds, gives the floor: the N seeds tick as many worlds as it does (and make N times its
+gradient steps), so their ratio to one seed cannot fall below its ratio. Prints the medians with their spread
 and the ratio; the final JSON line is `{"bench": "seeds", "seeds": N, "time_ratio_vs_one": ...}`;
 `--write` puts the figures into BENCHMARKS.md (section `seeds`).
 """
@@ -49,30 +51,39 @@ def main() -> None:
     args = p.parse_args()
     worlds = args.worlds or (32 if args.quick else 128)
     rounds = args.rounds or (5 if args.quick else 9)
-    budget = replace_budget("quick", num_worlds=worlds, pool_size=worlds,
-                            total_steps=worlds * 8 * 8 * 1000)
+    def budget_for(n: int):
+        return replace_budget("quick", num_worlds=n, pool_size=n, total_steps=n * 8 * 8 * 1000)
+
+    budget = budget_for(worlds)
     config = exp1.configuration("DQN 5 obs")
     trainer = make_tree_trainer(exp1.learning_setup(config, budget))
+    wide_trainer = make_tree_trainer(exp1.learning_setup(config, budget_for(worlds * args.seeds)))
     together = SeedTrainer(trainer, args.seeds)
     keys = seed_keys(range(args.seeds))
     one_update, many_update = jax.jit(trainer.update), jax.jit(together.update)
+    wide_update = jax.jit(wide_trainer.update)
     one = jax.jit(trainer.init)(keys[0])
     many = jax.jit(together.init)(keys)
+    wide = jax.jit(wide_trainer.init)(keys[0])
     # compile, then run past learning_starts so both sides do their gradient steps
     warm = max(1, -(-trainer.learners["Fight"].config.learning_starts
                      // (worlds * budget.dqn_rollout_steps * budget.updates_per_call)))
     for _ in range(warm + 1):
         one = jax.block_until_ready(one_update(one))[0]
         many = jax.block_until_ready(many_update(many))[0]
-    t_one, t_many = [], []
+        wide = jax.block_until_ready(wide_update(wide))[0]
+    t_one, t_many, t_wide = [], [], []
     for _ in range(rounds):
         t, one = timed(one_update, one, args.calls)
         t_one.append(t)
         t, many = timed(many_update, many, args.calls)
         t_many.append(t)
-    m_one, m_many = statistics.median(t_one), statistics.median(t_many)
+        t, wide = timed(wide_update, wide, args.calls)
+        t_wide.append(t)
+    m_one, m_many, m_wide = (statistics.median(t) for t in (t_one, t_many, t_wide))
     ratios = [b / a for a, b in zip(t_one, t_many, strict=True)]
-    ratio = m_many / m_one
+    wide_ratios = [b / a for a, b in zip(t_one, t_wide, strict=True)]
+    ratio, floor = m_many / m_one, m_wide / m_one
     ticks = worlds * budget.dqn_rollout_steps * budget.updates_per_call
     device = jax.devices()[0].device_kind
     lines = [
@@ -90,10 +101,19 @@ def main() -> None:
         f"{ticks / m_one:,.0f} |",
         f"| {args.seeds} seeds together | {m_many:.3f} | {min(t_many):.3f} - {max(t_many):.3f} | "
         f"{args.seeds * ticks / m_many:,.0f} |",
+        f"| 1 seed, {args.seeds * worlds} worlds (the floor) | {m_wide:.3f} | "
+        f"{min(t_wide):.3f} - {max(t_wide):.3f} | {args.seeds * ticks / m_wide:,.0f} |",
         "",
         f"Time ratio {args.seeds} seeds / 1 seed: **{ratio:.2f}x** (per-round ratios "
         f"{min(ratios):.2f} - {max(ratios):.2f}; target <= 3x; {args.seeds} runs one after "
         f"another would cost {args.seeds}x).",
+        "",
+        f"Floor: one seed with {args.seeds}x the worlds takes **{floor:.2f}x** one seed "
+        f"(per round {min(wide_ratios):.2f} - {max(wide_ratios):.2f}). The {args.seeds} seeds "
+        f"tick as many worlds as it does and make {args.seeds}x its gradient steps, so their "
+        f"ratio cannot go below it: the seeds cost {ratio / floor:.2f}x this floor. Where the "
+        "floor is above the target, one seed's worlds already keep the CPU busy and the world "
+        "ticks themselves bound it, not the vmap over seeds.",
     ]
     text = "\n".join(lines)
     print(text)
@@ -101,6 +121,7 @@ def main() -> None:
         write_section("seeds", "## Seeds trained together (`benchmarks/seeds.py`)\n\n" + text)
     emit({"bench": "seeds", "seeds": args.seeds, "time_ratio_vs_one": round(ratio, 3),
           "one_s": round(m_one, 4), "together_s": round(m_many, 4), "worlds_per_seed": worlds,
+          "floor_ratio_one_seed_n_worlds": round(floor, 3),
           "device": device})
 
 
