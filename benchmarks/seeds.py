@@ -8,9 +8,10 @@ same worlds per seed: one is the plain `TreeTrainer.update`, the other `SeedTrai
 `--calls` jitted update calls (a call is `updates_per_call` rollout chunks with their learning
 updates), so a shared machine's load falls on both alike. A third program, one seed with N times
 the worlds, gives the floor: the N seeds tick as many worlds as it does (and make N times its
-gradient steps), so their ratio to one seed cannot fall below its ratio. Prints the medians with their spread
-and the ratio; the final JSON line is `{"bench": "seeds", "seeds": N, "time_ratio_vs_one": ...}`;
-`--write` puts the figures into BENCHMARKS.md (section `seeds`).
+gradient steps), so their ratio to one seed cannot fall below its ratio. Prints the medians with
+their spread and the ratio; the final JSON line is
+`{"bench": "seeds", "seeds": N, "time_ratio_vs_one": ...}`; `--write` puts the figures into
+BENCHMARKS.md (section `seeds`).
 """
 
 from __future__ import annotations

@@ -63,7 +63,6 @@ from train.thesis.house_leaves import (
     AIM,
     GOAL,
     gather_goal,
-    goal_distance,
     house_actions,
     house_conditions,
 )
@@ -169,36 +168,29 @@ def nested_tree(memory: bool = True) -> Node:
     """Figure 45 beside Experiment 4's learned motor layer and the progress watcher."""
     plan = Fallback([Condition("house built?", lambda obs, bb: obs["house_built"]),
                      gather_or_build(memory)], name="house plan")
-    return Parallel([plan, exp4._on_marker(GOAL, exp4.movement_node(), "move"),
-                     exp4._on_marker(AIM, exp4.targeting_node(), "aim"), watcher()],
+    return Parallel([plan, exp4.on_marker(GOAL, exp4.movement_node(), "move"),
+                     exp4.on_marker(AIM, exp4.targeting_node(), "aim"), watcher()],
                     threshold=1, name="Nested house")
 
 
 def compile_nested(env: Any, memory: bool, policies: Mapping[str, Any] | None = None
                    ) -> CompiledTree:
-    from jaxbt import compile as compile_tree
-    from sims import commands
-
-    return compile_tree(nested_tree(memory), obs=env.example_obs(), command=commands.noop(),
-                        blackboard=blackboard(), policies=policies, name="nested house")
+    return exp4.compile_house(nested_tree(memory), env, policies, blackboard=blackboard(),
+                              name="nested house")
 
 
 # ---------------------------------------------------------------- rewards
 
 
-@dataclass(frozen=True)
-class ChosenGoalMovementReward(MovementReward):
-    """Table 7's *Movement row toward the goal of the child *GatherOrBuild chose this tick
-    (the log while gathering, the stand point while building), read from the tick's trace."""
-
-    def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
-        gathering = node.trace.learning[PARENT].action == GATHER
-        goal = jnp.where(gathering, gather_goal(obs), obs["target_stand"])
-        closer = goal_distance(obs, goal) - goal_distance(next_obs, goal)
-        return jnp.float32(self.step) + self.distance * closer
+def chosen_goal(obs: Obs, node: NodeTrace) -> jax.Array:
+    """The goal of the child *GatherOrBuild chose this tick, read from the tick's trace: the
+    log while gathering, the stand point while building."""
+    gathering = node.trace.learning[PARENT].action == GATHER
+    return jnp.where(gathering, gather_goal(obs), obs["target_stand"])
 
 
-movement_reward = ChosenGoalMovementReward()
+movement_reward = MovementReward(goal=chosen_goal)
+"""Table 7's *Movement row toward the chosen child's goal."""
 
 
 def built_reward(obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
@@ -491,10 +483,9 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "quick", seeds: i
 
 
 __all__ = [
-    "BUILD", "GATHER", "HOUSE", "OPTION_TICKS", "PARENT", "REGIMES", "ChosenGoalMovementReward",
-    "RegimeRun", "blackboard", "build_child", "built_reward", "compile_nested",
-    "evaluate_regime", "gather_child", "gather_or_build", "merge_results", "nested_tree",
-    "parent_learner",
+    "BUILD", "GATHER", "HOUSE", "OPTION_TICKS", "PARENT", "REGIMES", "RegimeRun", "blackboard",
+    "build_child", "built_reward", "chosen_goal", "compile_nested", "evaluate_regime",
+    "gather_child", "gather_or_build", "merge_results", "nested_tree", "parent_learner",
     "parent_observation", "pretrain_setup", "regime_row", "regime_setup", "run_experiment",
     "summary_rows", "table_markdown", "target", "target_markdown", "train_regime", "watcher",
     "write_results",

@@ -35,7 +35,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxbt import CompiledTree, Fallback, LearningAction, Node, Parallel, Sequence, compile
+from jaxbt import (
+    CompiledTree,
+    Entry,
+    Fallback,
+    LearningAction,
+    Node,
+    Parallel,
+    Sequence,
+    compile,
+)
 from sims import commands
 from train.algos.dqn import DQNConfig
 from train.envs.worlds import SimWorlds
@@ -54,11 +63,11 @@ from train.thesis.exp1 import (
 from train.thesis.house_leaves import (
     AIM,
     GOAL,
-    blackboard,
     house_actions,
     house_conditions,
     manual_move,
 )
+from train.thesis.house_leaves import blackboard as house_blackboard
 from train.thesis.house_worlds import HOUSES, training_worlds, worlds
 from train.thesis.report import merge_curves
 from train.thesis.rewards import movement_reward, shaped_targeting_reward
@@ -122,7 +131,8 @@ def plan(learned: bool = False) -> Node:
                      Fallback([c["door crafted?"], craft_door]), build], name="house plan")
 
 
-def _on_marker(entry: str, node: Node, name: str) -> Node:
+def on_marker(entry: str, node: Node, name: str) -> Node:
+    """`node` ticked only while the blackboard `entry` is set (the plan's goal or aim)."""
     from jaxbt import IsKnown
 
     return Sequence([IsKnown(entry, name=f"{entry} set?"), node], name=name)
@@ -130,7 +140,7 @@ def _on_marker(entry: str, node: Node, name: str) -> Node:
 
 def manual_tree() -> Node:
     """Figures 37-40: the plan beside the manual move (the goal the plan set this tick)."""
-    return Parallel([plan(False), _on_marker(GOAL, manual_move(), "move")], threshold=1,
+    return Parallel([plan(False), on_marker(GOAL, manual_move(), "move")], threshold=1,
                     name="Manual house")
 
 
@@ -144,15 +154,17 @@ def targeting_node() -> LearningAction:
 
 def learned_tree() -> Node:
     """Figures 41-42: the plan beside *Movement (on the goal) and *Targeting (on the aim)."""
-    return Parallel([plan(True), _on_marker(GOAL, movement_node(), "move"),
-                     _on_marker(AIM, targeting_node(), "aim")], threshold=1,
+    return Parallel([plan(True), on_marker(GOAL, movement_node(), "move"),
+                     on_marker(AIM, targeting_node(), "aim")], threshold=1,
                     name="Learned house")
 
 
-def compile_house(tree: Node, env: SimWorlds, policies: Mapping[str, Any] | None = None
-                  ) -> CompiledTree:
+def compile_house(tree: Node, env: SimWorlds, policies: Mapping[str, Any] | None = None,
+                  blackboard: SequenceT[Entry] | None = None, name: str = "house") -> CompiledTree:
+    """A house tree compiled over `env`'s observation (the house blackboard unless given)."""
     return compile(tree, obs=env.example_obs(), command=commands.noop(),
-                   blackboard=blackboard(), policies=policies, name="house")
+                   blackboard=house_blackboard() if blackboard is None else blackboard,
+                   policies=policies, name=name)
 
 
 # ---------------------------------------------------------------- learning
@@ -175,7 +187,7 @@ def learning_setup(budget: str | Budget, env: SimWorlds | None = None) -> TreeLe
     budget = budget_of(budget)
     algo = house_dqn(budget)
     return TreeLearningSetup(
-        tree=learned_tree(), env=env or training_worlds("roof"), blackboard=blackboard(),
+        tree=learned_tree(), env=env or training_worlds("roof"), blackboard=house_blackboard(),
         learners={MOVEMENT: NodeLearner(algo, reward=movement_reward,
                                         reward_scale=MOVEMENT_SCALE),
                   TARGETING: NodeLearner(algo, reward=shaped_targeting_reward,
@@ -496,7 +508,7 @@ __all__ = [
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
-    "learning_setup", "make_house_evaluator", "manual_tree", "movement_node", "place", "plan",
-    "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train", "tree_for",
-    "worlds", "write_results",
+    "learning_setup", "on_marker", "make_house_evaluator", "manual_tree", "movement_node",
+    "place", "plan", "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train",
+    "tree_for", "worlds", "write_results",
 ]

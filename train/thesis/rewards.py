@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import jax
@@ -43,17 +44,24 @@ status_reward = StatusReward(success=100.0, running=-0.5, failure=-10.0)
 
 
 
+def observed_goal(obs: Obs, node: NodeTrace) -> jax.Array:
+    """The goal the observation names (`house_leaves.movement_goal`)."""
+    del node
+    return movement_goal(obs)
+
+
 @dataclass(frozen=True)
 class MovementReward:
     """Table 7, *Movement: `step` per tick plus `distance` x the decrease in distance to the
-    goal over the tick (the goal read from the observation: `house_leaves.movement_goal`)."""
+    goal over the tick. `goal(obs, node)` says where the goal is (by default the observation's:
+    `observed_goal`; a tree can read it from the tick's trace instead)."""
 
     step: float = -0.5
     distance: float = 25.0
+    goal: Callable[[Obs, NodeTrace], jax.Array] = observed_goal
 
     def __call__(self, obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
-        del node
-        goal = movement_goal(obs)
+        goal = self.goal(obs, node)
         closer = goal_distance(obs, goal) - goal_distance(next_obs, goal)
         return jnp.float32(self.step) + self.distance * closer
 
