@@ -355,3 +355,20 @@ def test_cli_passes_seeds_to_exp4_and_resume_keeps_a_finished_folder(tmp_path, m
     assert cli.main([*argv, "--resume"]) == 0 and len(calls) == 1  # finished: kept
     assert "kept" in capsys.readouterr().out
     assert cli.main([*argv, "--resume", "--seeds", "3"]) == 0 and len(calls) == 2  # not it
+
+
+def test_evaluator_tallies_sum_a_tick_function_over_each_missions_live_ticks(env):
+    """A tally of (1, the tree returned RUNNING) sums to each mission's ticks: the evaluator
+    adds it on live ticks only, so a mission cut at its limit stops counting there."""
+    from jaxbt import RUNNING, Action, act
+
+    tree = exp4.compile_house(Action("wait", lambda o, b: act(RUNNING)), env)
+
+    def tally(out, obs):
+        del obs
+        return jnp.stack([jnp.int32(1), (out.status == RUNNING).astype(jnp.int32)])
+
+    result = exp4.evaluate(tree, {}, env, 3, jax.random.key(0), max_steps=7, tally=tally)
+    np.testing.assert_array_equal(result.steps, [7, 7, 7])
+    np.testing.assert_array_equal(result.tallies, [[7, 7]] * 3)
+    assert exp4.evaluate(tree, {}, env, 2, jax.random.key(0), max_steps=3).tallies is None

@@ -311,7 +311,24 @@ def evaluate_regime(run: RegimeRun, missions: int, key: jax.Array, max_steps: in
     tree = compile_nested(env, memory=run.regime == "together_option",
                           policies=dict(run.trainer.tree.policies))
     params = evaluation_params(run.trainer, run.params, mode)
-    return exp4.evaluate(tree, params, env, missions, key, max_steps)
+    return exp4.evaluate(tree, params, env, missions, key, max_steps, tally=parent_choices)
+
+
+def parent_choices(out: Any, obs: Any) -> jax.Array:
+    """Per tick: (*GatherOrBuild held Gather, held Build), for the evaluation's tallies."""
+    del obs
+    node = out.trace.learning[PARENT]
+    return jnp.stack([node.ticked & (node.action == GATHER),
+                      node.ticked & (node.action == BUILD)]).astype(jnp.int32)
+
+
+def choice_shares(result: exp4.HouseEval) -> dict[str, float] | None:
+    """The share of a mission's ticks *GatherOrBuild spent in each child, mean over missions."""
+    if result.tallies is None:
+        return None
+    share = result.tallies / np.maximum(result.steps, 1)[:, None]
+    return {"gather": round(float(share[:, GATHER].mean()), 3),
+            "build": round(float(share[:, BUILD].mean()), 3)}
 
 
 # ---------------------------------------------------------------- the experiment
@@ -321,6 +338,7 @@ def regime_row(run: RegimeRun, result: exp4.HouseEval, seed: int) -> dict[str, A
     """A table row: `{"regime", "seed", "finished", "total_ticks", ...}`."""
     return {"regime": run.regime, "seed": seed, **result.summary(),
             "total_ticks": run.total_ticks, "train_seconds": round(run.seconds, 1),
+            "parent_choice_share": choice_shares(result),
             "node_returns": {k: (None if not np.isfinite(v) else round(v, 2))
                              for k, v in run.node_returns.items()}}
 
@@ -350,15 +368,18 @@ def table_markdown(rows: Sequence[Mapping[str, Any]],
         lines.append(f"| {s['regime']} | {s['seeds']} | {s['total_ticks']:,} | "
                      f"{iv['mean']:.2f} | [{iv['low']:.2f}, {iv['high']:.2f}] | {per} |")
     lines += ["", "| Regime | Seed | Finished | Steps mean | Blocks placed mean | "
-              "GatherOrBuild return | Movement return | Targeting return |",
-              "|" + "---|" * 8]
+              "GatherOrBuild return | Movement return | Targeting return | "
+              "Ticks in Gather / Build |",
+              "|" + "---|" * 9]
     for r in rows:
         nr = r["node_returns"]
         mean = r["steps"]["mean"]
+        share = r.get("parent_choice_share")
+        shares = "-" if share is None else f"{share['gather']:.2f} / {share['build']:.2f}"
         lines.append(f"| {r['regime']} | {r['seed']} | {r['finished']:.2f} | "
                      f"{'-' if mean is None else f'{mean:.0f}'} | "
                      f"{r['blocks_placed']['mean']:.1f} | {nr.get(PARENT)} | "
-                     f"{nr.get(exp4.MOVEMENT)} | {nr.get(exp4.TARGETING)} |")
+                     f"{nr.get(exp4.MOVEMENT)} | {nr.get(exp4.TARGETING)} | {shares} |")
     return "\n".join(lines) + "\n"
 
 
@@ -484,9 +505,9 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "quick", seeds: i
 
 __all__ = [
     "BUILD", "GATHER", "HOUSE", "OPTION_TICKS", "PARENT", "REGIMES", "RegimeRun", "blackboard",
-    "build_child", "built_reward", "chosen_goal", "compile_nested", "evaluate_regime",
-    "gather_child", "gather_or_build", "merge_results", "nested_tree", "parent_learner",
-    "parent_observation", "pretrain_setup", "regime_row", "regime_setup", "run_experiment",
-    "summary_rows", "table_markdown", "target", "target_markdown", "train_regime", "watcher",
-    "write_results",
+    "build_child", "built_reward", "choice_shares", "chosen_goal", "compile_nested",
+    "evaluate_regime", "gather_child", "gather_or_build", "merge_results", "nested_tree",
+    "parent_choices", "parent_learner", "parent_observation", "pretrain_setup", "regime_row",
+    "regime_setup", "run_experiment", "summary_rows", "table_markdown", "target",
+    "target_markdown", "train_regime", "watcher", "write_results",
 ]

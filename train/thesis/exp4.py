@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from collections.abc import Sequence as SequenceT
 from dataclasses import dataclass
 from pathlib import Path
@@ -199,12 +199,14 @@ def learning_setup(budget: str | Budget, env: SimWorlds | None = None) -> TreeLe
 
 
 class HouseEval(NamedTuple):
-    """Per mission: finished (house built), ticks taken, blueprint blocks placed, died."""
+    """Per mission: finished (house built), ticks taken, blueprint blocks placed, died; and
+    `tallies` (missions, k) when the evaluator was given a per-tick tally (else None)."""
 
     finished: np.ndarray
     steps: np.ndarray
     blocks_placed: np.ndarray
     died: np.ndarray
+    tallies: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
         def stats(v):
@@ -217,10 +219,18 @@ class HouseEval(NamedTuple):
                 "blocks_placed": stats(self.blocks_placed), "deaths": int(np.sum(self.died))}
 
 
-def make_house_evaluator(tree: CompiledTree, env: SimWorlds, n: int, max_steps: int):
-    """A jitted `evaluate(params, key) -> (built, steps, placed, died)` over n missions."""
+Tally = Callable[[Any, Any], jax.Array]
+"""`tally(tick_output, obs) -> (k,)` numbers of one world's tick, summed over a mission's
+live ticks by the evaluator (e.g. which child a learning control node chose)."""
+
+
+def make_house_evaluator(tree: CompiledTree, env: SimWorlds, n: int, max_steps: int,
+                         tally: Tally | None = None):
+    """A jitted `evaluate(params, key) -> (built, steps, placed, died[, tallies])` over n
+    missions; the tallies only when `tally` is given."""
     tick = jax.vmap(tree.tick, in_axes=(None, 0, 0, 0))
     total = int(jnp.sum(env.params.blueprint_cells >= 0))
+    tally_each = None if tally is None else jax.vmap(tally)
 
     @jax.jit
     def evaluate(params, key):
@@ -231,50 +241,62 @@ def make_house_evaluator(tree: CompiledTree, env: SimWorlds, n: int, max_steps: 
         z = jnp.zeros((n,), jnp.int32)
 
         def body(s):
-            obs, world, state, key, done, built, died, steps, placed, t = s
+            obs, world, state, key, done, built, died, steps, placed, t, counts = s
             key, k_tick = jax.random.split(key)
             out = tick(params, state, obs, jax.random.split(k_tick, n))
             nobs, nworld, _, term, trunc, _ = jax.vmap(env.step)(
                 jax.random.split(key, n), world, out.command)
             live = ~done
+            if tally_each is not None:
+                counts = counts + jnp.where(live[:, None], tally_each(out, obs), 0)
             steps = steps + live
             dead = (nobs["health"] <= 0) | nobs["agent_died"]
             ended = live & (term | trunc | (steps >= max_steps))
             return (nobs, nworld, out.state, key, done | ended,
                     built | (live & nobs["house_built"]), died | (live & dead), steps,
-                    jnp.where(live, total - nobs["blocks_left"], placed), t + 1)
+                    jnp.where(live, total - nobs["blocks_left"], placed), t + 1, counts)
 
-        s = (obs, world, state, k_run, f, f, f, z, z, jnp.zeros((), jnp.int32))
+        counts = ()
+        if tally_each is not None:
+            example = jax.eval_shape(lambda: tally_each(tick(params, state, obs, jax.random.split(
+                k_run, n)), obs))
+            counts = jnp.zeros(example.shape, example.dtype)
+        s = (obs, world, state, k_run, f, f, f, z, z, jnp.zeros((), jnp.int32), counts)
         s = jax.lax.while_loop(lambda s: (~s[4].all()) & (s[9] < max_steps), body, s)
-        return s[5], s[7], s[8], s[6]
+        if tally_each is None:
+            return s[5], s[7], s[8], s[6]
+        return s[5], s[7], s[8], s[6], s[10]
 
     return evaluate
 
 
 def evaluate(tree: CompiledTree, params: Any, env: SimWorlds, n: int, key: jax.Array,
-             max_steps: int | None = None) -> HouseEval:
+             max_steps: int | None = None, tally: Tally | None = None) -> HouseEval:
     """Play n missions of `tree` in parallel (each ends when built, dead or at the limit)."""
-    return evaluate_each(tree, [params], env, n, key, max_steps)[0]
+    return evaluate_each(tree, [params], env, n, key, max_steps, tally)[0]
 
 
 def evaluate_each(tree: CompiledTree, params: SequenceT[Any], env: SimWorlds, n: int,
-                  key: jax.Array, max_steps: int | None = None) -> list[HouseEval]:
+                  key: jax.Array, max_steps: int | None = None, tally: Tally | None = None
+                  ) -> list[HouseEval]:
     """`evaluate` of each seed's tick parameters on the same n missions (one key), with one
     compiled evaluator run seed after seed (as `train.nodes.seeds.evaluate_seeds` does for the
     fight experiments), so each seed's result is what evaluating it alone gives."""
     limit = int(env.time_limit if max_steps is None else max_steps)
-    run = make_house_evaluator(tree, env, n, limit)
+    run = make_house_evaluator(tree, env, n, limit, tally)
     out = []
     for p in params:
-        built, steps, placed, died = jax.device_get(run(p, key))
+        built, steps, placed, died, *counts = jax.device_get(run(p, key))
         out.append(HouseEval(np.asarray(built, bool), np.asarray(steps, np.int64),
-                             np.asarray(placed, np.int64), np.asarray(died, bool)))
+                             np.asarray(placed, np.int64), np.asarray(died, bool),
+                             np.asarray(counts[0]) if counts else None))
     return out
 
 
 def pool(evals: SequenceT[HouseEval]) -> HouseEval:
     """Per-seed evaluations as one, seed-major."""
-    return HouseEval(*(np.concatenate([np.asarray(getattr(e, f)) for e in evals])
+    return HouseEval(*(None if any(getattr(e, f) is None for e in evals)
+                       else np.concatenate([np.asarray(getattr(e, f)) for e in evals])
                        for f in HouseEval._fields))
 
 
