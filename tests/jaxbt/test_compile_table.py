@@ -47,13 +47,16 @@ def build(spec: tuple, table: bool = True) -> bt.CompiledTree:
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(spec=table_specs(40), seed=st.integers(0, 2**31 - 1))
 def test_table_tick_equals_reference_every_tick(spec: tuple, seed: int) -> None:
+    """One world, the tick jitted (the table's gathers are many small ops: eager, each new
+    tree's shapes compile op by op) against the reference."""
     tree = build(spec)
     assert tree.table is not None
     schedule = random_schedule(np.random.default_rng(seed), TICKS)
     keys = jax.random.split(jax.random.key(seed), TICKS)
     state = tree.init(keys[0])
+    tick = jax.jit(tree.tick)
     for t, want in enumerate(run_reference(tree, schedule, keys, None)):
-        out = tree.tick(None, state, {k: v[t] for k, v in schedule.items()}, keys[t])
+        out = tick(None, state, {k: v[t] for k, v in schedule.items()}, keys[t])
         assert_tick_equal(tree, jax.tree.map(np.asarray, out), want, f"tick {t}")
         state = out.state
 

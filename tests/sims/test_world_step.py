@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from _worlds import batched_reset, one, random_command, random_rollout, scenario
 
 import sims
@@ -21,14 +22,24 @@ STEP = jax.jit(sims.step)
 B = 4
 
 
-def test_vmapped_equals_per_world_and_jitted_equals_eager():
+def _mob_rotation_step():
     params, static = scenario("mob_rotation", time_limit=10**6)
     worlds = batched_reset(static)(jax.random.split(jax.random.key(0), B), params)
     cmds = jax.vmap(random_command)(jax.random.split(jax.random.key(1), B))
     batched = jax.jit(jax.vmap(sims.step, in_axes=(0, 0, None)))(worlds, cmds, params)
+    return params, worlds, cmds, batched
+
+
+def test_vmapped_equals_per_world():
+    params, worlds, cmds, batched = _mob_rotation_step()
     for i in range(B):
         single = STEP(one(worlds, i), one(cmds, i), params)
         _assert_same(single, one(batched, i), atol=1e-5)
+
+
+@pytest.mark.slow  # op by op, the step's inner loops run in Python: about 90 s
+def test_jitted_equals_eager():
+    params, worlds, cmds, batched = _mob_rotation_step()
     with jax.disable_jit():
         eager = sims.step(one(worlds, 0), one(cmds, 0), params)
     _assert_same(eager, one(batched, 0), atol=1e-4)

@@ -114,6 +114,12 @@ def test_regimes_set_up_their_learners():
         appx.regime_setup("staged", "tiny")
     with pytest.raises(ExperimentError, match="unknown regime"):
         appx.regime_setup("together", "tiny")
+    # the parent learns from its 1000th transition on at every budget (one per option with
+    # option credit), however many world ticks the house DQN's own setting waits for
+    for budget in ("tiny", "quick", "full"):
+        starts = appx.regime_setup("together_option", budget).learners[appx.PARENT].algorithm
+        assert starts.learning_starts <= appx.PARENT_LEARNING_STARTS
+    assert exp4.house_dqn(appx.budget_of("quick")).learning_starts > appx.PARENT_LEARNING_STARTS
 
 
 def _walk(node):

@@ -175,14 +175,17 @@ def test_targeting_reward_is_table7(env):
     assert float(targeting_reward(base, inside, _trace())) == pytest.approx(-0.5)
 
 
+@pytest.mark.slow  # ~90 s of compiling; notebook 06 trains this tree in the suite, and the
+# probe of tests/train/test_two_nodes.py checks that each node gets exactly its own ticks
 def test_learned_tree_trains_both_nodes_in_one_rollout(env):
     """One TreeLearningSetup with two NodeLearners: each node gets only its own ticks."""
     setup = exp4.learning_setup("tiny")
     assert set(setup.learners) == {exp4.MOVEMENT, exp4.TARGETING}
     trainer = make_tree_trainer(setup)
-    state = trainer.init(jax.random.key(0))
+    state = jax.jit(trainer.init)(jax.random.key(0))
     params = trainer.act_params(state.params, {n: 1.0 for n in trainer.learners})
-    _, (emitted, _) = trainer.rollout.run(params, state.carry, state.pool, jax.random.key(1))
+    _, (emitted, _) = jax.jit(trainer.rollout.run)(params, state.carry, state.pool,
+                                                   jax.random.key(1))
     move = np.asarray(emitted[exp4.MOVEMENT].valid)
     assert move.any()
     both = move & np.asarray(emitted[exp4.TARGETING].valid)
@@ -372,3 +375,13 @@ def test_evaluator_tallies_sum_a_tick_function_over_each_missions_live_ticks(env
     np.testing.assert_array_equal(result.steps, [7, 7, 7])
     np.testing.assert_array_equal(result.tallies, [[7, 7]] * 3)
     assert exp4.evaluate(tree, {}, env, 2, jax.random.key(0), max_steps=3).tallies is None
+
+
+def test_run_experiment_refuses_an_unknown_house_before_training(tmp_path):
+    from train.thesis.budgets import ExperimentError
+
+    with pytest.raises(ExperimentError, match="castle"):
+        exp4.run_experiment(tmp_path, budget="tiny", houses=("walls", "castle"))
+    with pytest.raises(ExperimentError, match="houses"):
+        exp4.run_experiment(tmp_path, budget="tiny", houses=())
+    assert not any(tmp_path.iterdir())

@@ -227,3 +227,26 @@ def test_dqn_temperature_samples_the_softmax_of_q_in_reward_units():
         make_tree_trainer(TreeLearningSetup(
             tp.side_tree("S"), WORLD, {"S": NodeLearner(PPO, tp.hit_reward)},
             CONFIG)).learners["S"].act_params(net, 1.0, temperature=1.0)
+
+
+def test_untrained_nodes_names_a_node_that_never_made_a_gradient_step():
+    """`untrained_nodes` reads each non-frozen node's grad_steps from the history: a node that
+    ended at 0 is named with its stored transitions and learning_starts; frozen nodes and nodes
+    that learned are not."""
+    from types import SimpleNamespace
+
+    from train.nodes.trainer import untrained_nodes
+
+    def bound(frozen, starts):
+        return SimpleNamespace(learner=SimpleNamespace(frozen=frozen),
+                               config=SimpleNamespace(learning_starts=starts))
+
+    trainer = SimpleNamespace(learners={"Parent": bound(False, 10_000), "Child": bound(False, 100),
+                                        "Fixed": bound(True, 100)})
+    history = {"tree/Parent/grad_steps": np.zeros(4), "tree/Parent/buffer_size": np.arange(4) * 9,
+               "tree/Child/grad_steps": np.array([0, 0, 8, 16]),
+               "tree/Fixed/grad_steps": np.zeros(4)}
+    out = untrained_nodes(trainer, history)
+    assert list(out) == ["Parent"]
+    assert "27 transitions" in out["Parent"] and "10000" in out["Parent"]
+    assert untrained_nodes(trainer, {}) == {}

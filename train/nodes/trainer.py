@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from collections.abc import Mapping
 from collections.abc import Sequence as SequenceT
 from dataclasses import dataclass
@@ -299,7 +300,33 @@ def train_tree(
     trainer, updates = prepare_run(setup, total_steps, stop_after, "train_tree")
     state, history = run_training(trainer, key, updates, checkpoint_dir, log_dir,
                                   progress, resume, checkpoint_every, mesh=devices)
+    if stop_after is None:
+        for name, why in untrained_nodes(trainer, history).items():
+            warnings.warn(f"learning node {name!r} finished training without a gradient step: "
+                          f"{why}", UntrainedNodeWarning, stacklevel=2)
     return TreeTrainResult(state.params, state, history, trainer)
+
+
+class UntrainedNodeWarning(UserWarning):
+    """A learning node ended its training run with its initial parameters."""
+
+
+def untrained_nodes(trainer: TreeTrainer, history: Mapping[str, Any]) -> dict[str, str]:
+    """The non-frozen nodes whose last `grad_steps` in `history` is 0, each with why: a node
+    learns from its own transitions only, so one ticked rarely (or credited per option) can
+    end a run with fewer than its algorithm's `learning_starts`."""
+    out = {}
+    for name, b in trainer.learners.items():
+        steps = history.get(f"tree/{name}/grad_steps")
+        if b.learner.frozen or steps is None or np.size(steps) == 0:
+            continue
+        if float(np.max(np.asarray(steps))) > 0:
+            continue
+        seen = history.get(f"tree/{name}/buffer_size")
+        starts = getattr(b.config, "learning_starts", None)
+        out[name] = (f"it stored {int(np.max(np.asarray(seen))) if seen is not None else '?'} "
+                     f"transitions, and its learning_starts is {starts}")
+    return out
 
 
 def prepare_run(setup: TreeLearningSetup, total_steps: int | None, stop_after: int | None,
@@ -353,6 +380,6 @@ def load_node_params(path: str | os.PathLike, trainer: TreeTrainer, name: str) -
 
 __all__ = [
     "TreeConfig", "TreeLearningSetup", "TreeTrainResult", "TreeTrainer", "TreeTrainerState",
-    "load_node_params", "make_tree_trainer", "node_meta", "prepare_run", "save_node_params",
-    "train_tree",
+    "UntrainedNodeWarning", "load_node_params", "make_tree_trainer", "node_meta", "prepare_run",
+    "save_node_params", "train_tree", "untrained_nodes",
 ]

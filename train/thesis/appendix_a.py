@@ -203,9 +203,19 @@ def built_reward(obs: Obs, next_obs: Obs, node: NodeTrace) -> jax.Array:
 # ---------------------------------------------------------------- learning
 
 
+PARENT_LEARNING_STARTS = 1000
+"""Stable-Baselines' DQN default (the thesis trained this node with its DQN). The house
+DQN's own (a tenth of the run, at most 10,000) can exceed the parent's transitions over a
+whole run with option credit (one per option), and then the parent never makes a gradient
+step."""
+
+
 def parent_learner(budget: Budget, credit: str) -> NodeLearner:
-    """Table 9's node: DQN with an MLP 32-16, status rewards, the episode ending on SUCCESS."""
-    algo = exp4.house_dqn(budget).replace(widths=PARENT_WIDTHS)
+    """Table 9's node: DQN with an MLP 32-16, status rewards, the episode ending on SUCCESS,
+    learning from its `PARENT_LEARNING_STARTS`-th transition on."""
+    algo = exp4.house_dqn(budget)
+    algo = algo.replace(widths=PARENT_WIDTHS,
+                        learning_starts=min(algo.learning_starts, PARENT_LEARNING_STARTS))
     return NodeLearner(algo, reward=status_reward, terminal=ends_on_success,
                        reward_scale=PARENT_SCALE, credit=credit)
 
@@ -504,7 +514,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "quick", seeds: i
 
 
 __all__ = [
-    "BUILD", "GATHER", "HOUSE", "OPTION_TICKS", "PARENT", "REGIMES", "RegimeRun", "blackboard",
+    "BUILD", "GATHER", "HOUSE", "OPTION_TICKS", "PARENT", "PARENT_LEARNING_STARTS", "REGIMES",
+    "RegimeRun", "blackboard",
     "build_child", "built_reward", "choice_shares", "chosen_goal", "compile_nested",
     "evaluate_regime", "gather_child", "gather_or_build", "merge_results", "nested_tree",
     "parent_choices", "parent_learner", "parent_observation", "pretrain_setup", "regime_row",

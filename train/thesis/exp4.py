@@ -487,11 +487,14 @@ def plot_curves(curves: Mapping[str, Any], path: Path) -> Path:
 
 def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int = 0,
                    missions: int = MISSIONS, progress: bool = True,
-                   command: str | None = None, max_steps: int | None = None, seeds: int = 1
-                   ) -> list[dict[str, Any]]:
+                   command: str | None = None, max_steps: int | None = None, seeds: int = 1,
+                   houses: SequenceT[str] = HOUSES) -> list[dict[str, Any]]:
     """Train the learned tree (`seeds` seeds, `seed`, `seed + 1`, ..., together), evaluate
-    Manual (once) and each seed of Learned on the same missions of both houses (capped at
-    `max_steps`, default `EVAL_STEPS` of a named budget), write the folder."""
+    Manual (once) and each seed of Learned on the same missions of each house in `houses`
+    (capped at `max_steps`, default `EVAL_STEPS` of a named budget), write the folder."""
+    unknown = [h for h in houses if h not in HOUSES]
+    if unknown or not houses:
+        raise ExperimentError(f"houses must be some of {HOUSES}, got {tuple(houses)!r}")
     if max_steps is None:
         max_steps = EVAL_STEPS.get(budget if isinstance(budget, str) else "full", 30_000)
     budget = budget_of(budget)
@@ -505,7 +508,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
     rows = []
-    for house in HOUSES:
+    for house in houses:
         env = worlds(house)
         for name in CONFIGURATIONS:
             if name == "Manual":
