@@ -312,9 +312,9 @@ class UntrainedNodeWarning(UserWarning):
 
 
 def untrained_nodes(trainer: TreeTrainer, history: Mapping[str, Any]) -> dict[str, str]:
-    """The non-frozen nodes whose last `grad_steps` in `history` is 0, each with why: a node
-    learns from its own transitions only, so one ticked rarely (or credited per option) can
-    end a run with fewer than its algorithm's `learning_starts`."""
+    """The non-frozen nodes whose `grad_steps` in `history` never rose above 0, each with why:
+    a node learns from its own transitions only, so one ticked rarely (or credited per option)
+    can end a run with fewer than its algorithm's `learning_starts`."""
     out = {}
     for name, b in trainer.learners.items():
         steps = history.get(f"tree/{name}/grad_steps")

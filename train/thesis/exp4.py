@@ -228,7 +228,8 @@ def make_house_evaluator(tree: CompiledTree, env: SimWorlds, n: int, max_steps: 
                          tally: Tally | None = None):
     """A jitted `evaluate(params, key) -> (built, steps, placed, died[, tallies])` over n
     missions; the tallies only when `tally` is given."""
-    tick = jax.vmap(tree.tick, in_axes=(None, 0, 0, 0))
+    # jitted so that sizing the tallies' carry below and the loop body share one trace
+    tick = jax.jit(jax.vmap(tree.tick, in_axes=(None, 0, 0, 0)))
     total = int(jnp.sum(env.params.blueprint_cells >= 0))
     tally_each = None if tally is None else jax.vmap(tally)
 
