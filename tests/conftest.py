@@ -1,6 +1,8 @@
-"""Shared test setup: a persistent JAX compilation cache, the --slow option, and the xdist
-scheduler that balances `--dist loadfile` (tests/_schedule.py)."""
+"""Shared test setup: a persistent JAX compilation cache, the --slow option, the xdist
+scheduler that balances `--dist loadfile` (tests/_schedule.py), and with
+`JAXBT_COMPILE_LOG=FILE` a JSON line per XLA compile (test, program, seconds, cache hit)."""
 
+import json
 import os
 from pathlib import Path
 
@@ -31,3 +33,38 @@ def pytest_xdist_make_scheduler(config: pytest.Config, log):  # noqa: ANN001, AN
     from _schedule import CostlyFirstScheduling
 
     return CostlyFirstScheduling(config, log)
+
+
+_current_test = {"id": None}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    path = os.environ.get("JAXBT_COMPILE_LOG")
+    if not path:
+        return
+    from jax import monitoring
+
+    log = open(path, "a", buffering=1)  # noqa: SIM115 (lives as long as the session)
+    hits = {"n": 0}
+
+    def on_event(event: str, **kwargs: object) -> None:
+        if event == "/jax/compilation_cache/cache_hits":
+            hits["n"] += 1
+
+    def on_duration(event: str, secs: float, **kwargs: object) -> None:
+        if event.startswith("/jax/core/compile/"):
+            hit = event.endswith("backend_compile_duration") and hits["n"] > 0
+            hits["n"] = 0 if event.endswith("backend_compile_duration") else hits["n"]
+            log.write(json.dumps({"test": _current_test["id"], "event": event.rsplit("/", 1)[1],
+                                  "fun": kwargs.get("fun_name"), "secs": round(secs, 3),
+                                  "hit": hit}) + "\n")
+
+    monitoring.register_event_listener(on_event)
+    monitoring.register_event_duration_secs_listener(on_duration)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None):  # noqa: ANN201
+    _current_test["id"] = item.nodeid
+    yield
+    _current_test["id"] = None

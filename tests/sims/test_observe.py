@@ -36,8 +36,9 @@ OBSERVE = jax.jit(jax.vmap(sims.observe, in_axes=(0, None)))
 
 def test_surroundings_and_blocked_match_brute_force_reads():
     params, static = scenario("obstacle_arena", time_limit=10**6)
+    # test_physics's rollout program (same scenario and shapes: one compile for both files)
     worlds = batched_reset(static)(jax.random.split(jax.random.key(4), 8), params)
-    _, traj = random_rollout(static, 60)(worlds, jax.random.key(5), params)
+    _, traj = random_rollout(static, 120)(worlds, jax.random.key(5), params)
     for t in (10, 30, 59):
         w = jax.tree.map(lambda a, t=t: a[t], traj)
         obs = OBSERVE(w, params)
@@ -74,16 +75,17 @@ def test_surroundings_and_blocked_match_brute_force_reads():
 
 def test_enemy_and_target_geometry():
     params, static = scenario("skeleton_arena", spawn_jitter=0.0)
-    w = sims.reset(jax.random.key(0), params, static)
-    w = sims.step(w, sims.commands.target_enemy(), params)
-    obs = sims.observe(w, params)
+    # jitted, not op by op: hundreds of one-op compiles cost more than the step's one
+    w = jax.jit(sims.reset, static_argnums=2)(jax.random.key(0), params, static)
+    w = jax.jit(sims.step)(w, sims.commands.target_enemy(), params)
+    obs = jax.jit(sims.observe)(w, params)
     assert abs(float(obs["enemy_yaw"])) < 1.0 and abs(float(obs["enemy_pitch"])) < 1.0
     eye = np.asarray(w.agent.pos) + [0, const.AGENT_EYE, 0]
     centre = np.asarray(w.mobs.pos[0]) + [0, const.MOB_HEIGHT[0] / 2, 0]
     assert abs(float(obs["enemy_distance"]) - np.linalg.norm(centre - eye)) < 1e-4
     hp, hs = scenario("house_building")
-    h = sims.reset(jax.random.key(0), hp, hs)
-    ho = sims.observe(h, hp)
+    h = jax.jit(sims.reset, static_argnums=2)(jax.random.key(0), hp, hs)
+    ho = jax.jit(sims.observe)(h, hp)
     first = np.asarray(hs.blueprint[0][:3]) + 0.5
     eye = np.asarray(h.agent.pos) + [0, const.AGENT_EYE, 0]
     assert abs(float(ho["target_distance"]) - np.linalg.norm(first - eye)) < 1e-4

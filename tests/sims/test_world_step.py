@@ -46,9 +46,10 @@ def test_jitted_equals_eager():
 
 
 def test_same_key_same_trajectory():
-    params, static = scenario("skeleton_arena", time_limit=10**6)
-    worlds = batched_reset(static)(jax.random.split(jax.random.key(0), B), params)
-    run = random_rollout(static, 40)
+    # test_physics's rollout program (same scenario and shapes: one compile for both files)
+    params, static = scenario("obstacle_arena", time_limit=10**6)
+    worlds = batched_reset(static)(jax.random.split(jax.random.key(0), 8), params)
+    run = random_rollout(static, 120)
     a, _ = run(worlds, jax.random.key(3), params)
     b, _ = run(worlds, jax.random.key(3), params)
     _assert_same(a, b)
