@@ -384,4 +384,48 @@ def test_run_experiment_refuses_an_unknown_house_before_training(tmp_path):
         exp4.run_experiment(tmp_path, budget="tiny", houses=("walls", "castle"))
     with pytest.raises(ExperimentError, match="houses"):
         exp4.run_experiment(tmp_path, budget="tiny", houses=())
+    with pytest.raises(ExperimentError, match="temperature"):
+        exp4.run_experiment(tmp_path, budget="tiny", temperature=0.0)
     assert not any(tmp_path.iterdir())
+
+
+def test_best_temperature_takes_most_finished_then_fewest_steps_then_the_lowest():
+    def tried(*rows):
+        return [{"temperature": t, "finished": f, "steps": s} for t, f, s in rows]
+
+    assert exp4.best_temperature(tried((1, 0.6, 4000), (2, 0.9, 5000), (4, 0.8, 3000))) == 2
+    assert exp4.best_temperature(tried((1, 0.9, 4000), (2, 0.9, 3500), (4, 0.9, 3600))) == 2
+    assert exp4.best_temperature(tried((8, 0.5, 3000), (2, 0.5, 3000), (4, 0.5, 3000))) == 2
+
+
+def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_missions(
+        monkeypatch):
+    """Each candidate plays every seed on the same missions and key; the summaries average
+    over seeds and the rule picks from them."""
+    calls = []
+
+    def fake_tree_for(configuration, trained, env, mode="predict", seed=0, temperature=1.0):
+        return "tree", {"seed": seed, "temperature": temperature}
+
+    def fake_evaluator(tree, env, n, max_steps):
+        def run(params, key):
+            calls.append((params["seed"], params["temperature"], int(jax.random.key_data(
+                key).sum()), n, max_steps))
+            t, s = params["temperature"], params["seed"]
+            built = np.arange(n) < (n if t == 4.0 else n // 2 + s)  # T=4 finishes them all
+            return built, np.full(n, 100 * t), np.zeros(n), np.zeros(n, bool)
+        return run
+
+    monkeypatch.setattr(exp4, "tree_for", fake_tree_for)
+    monkeypatch.setattr(exp4, "make_house_evaluator", fake_evaluator)
+    trained = exp4.Trained(trainer=None, params={}, curves={}, steps=0, seconds=0.0, seeds=2)
+    key = jax.random.key(3)
+    chosen, tried = exp4.choose_temperature(trained, "env", 4, key, 50, (1.0, 4.0, 2.0))
+    assert chosen == 4.0
+    k = int(jax.random.key_data(key).sum())
+    assert calls == [(s, t, k, 4, 50) for t in (1.0, 4.0, 2.0) for s in (0, 1)]
+    assert [r["temperature"] for r in tried] == [1.0, 4.0, 2.0]
+    assert tried[0]["per_seed_finished"] == [0.5, 0.75] and tried[0]["finished"] == 0.625
+    assert tried[1]["finished"] == 1.0 and tried[2]["steps"] == 200.0
+    with pytest.raises(Exception, match="temperatures"):
+        exp4.choose_temperature(trained, "env", 4, key, 50, (1.0, -2.0))

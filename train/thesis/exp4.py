@@ -81,7 +81,13 @@ MISSIONS = 25
 """Table 8's evaluation missions per configuration and house."""
 
 EVAL_TEMPERATURE = PREDICT_TEMPERATURE
-"""The DQN nodes' softmax temperature in evaluation (`Budget.eval_mode` "predict")."""
+"""The DQN nodes' softmax temperature in evaluation (`Budget.eval_mode` "predict") when none is
+chosen (`tree_for`'s default)."""
+
+EVAL_TEMPERATURES = (1.0, 2.0, 4.0, 8.0)
+"""The candidates `choose_temperature` tries, in the nodes' (scaled) Q units: greedy, the
+nodes loop at a face or in a pit, and how much noise breaks the loops is a property of the
+trained Q-values, so each run picks it on validation missions, not on the table's."""
 
 EVAL_STEPS = {"full": 30_000, "quick": 12_000, "demo": 12_000, "tiny": 300}
 """The longest evaluation mission per budget (the scenario's own limit for 'full')."""
@@ -396,16 +402,47 @@ def train(budget: str | Budget, key: jax.Array, log_dir: str | Path | None = Non
 
 
 def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
-             mode: str = "predict", seed: int = 0) -> tuple[CompiledTree, Any]:
+             mode: str = "predict", seed: int = 0,
+             temperature: float = EVAL_TEMPERATURE) -> tuple[CompiledTree, Any]:
     """The compiled tree and tick parameters of a configuration (Learned's seed `seed`, acting
-    as `mode` says: `Budget.eval_mode`, DQN at `EVAL_TEMPERATURE`)."""
+    as `mode` says: `Budget.eval_mode`, DQN at `temperature`)."""
     if configuration == "Manual":
         return compile_house(manual_tree(), env), {}
     if trained is None:
         raise ExperimentError("the Learned configuration needs a trained tree")
     policies = dict(trained.trainer.tree.policies)
     return compile_house(learned_tree(), env, policies), evaluation_params(
-        trained.trainer, trained.seed_params(seed), mode, EVAL_TEMPERATURE)
+        trained.trainer, trained.seed_params(seed), mode, temperature)
+
+
+def choose_temperature(trained: Trained, env: SimWorlds, missions: int, key: jax.Array,
+                       max_steps: int, candidates: SequenceT[float] = EVAL_TEMPERATURES
+                       ) -> tuple[float, list[dict[str, Any]]]:
+    """The evaluation temperature of the Learned row: each candidate plays every seed on the
+    same `missions` validation missions (`key`, not the table's); the most missions finished
+    over the seeds wins, then the fewest steps per mission (an unfinished one counting the
+    limit), then the lowest temperature. Returns it and one summary per candidate."""
+    if not candidates or any(not float(t) > 0 for t in candidates):
+        raise ExperimentError(f"temperatures must be > 0, got {tuple(candidates)!r}")
+    tree, _ = tree_for("Learned", trained, env)
+    run = make_house_evaluator(tree, env, missions, int(max_steps))
+    tried = []
+    for t in candidates:
+        finished, steps = [], []
+        for i in range(trained.seeds):
+            _, params = tree_for("Learned", trained, env, "predict", i, float(t))
+            built, taken, *_ = jax.device_get(run(params, key))
+            finished.append(float(np.mean(built)))
+            steps.append(float(np.mean(taken)))
+        tried.append({"temperature": float(t), "finished": float(np.mean(finished)),
+                      "steps": float(np.mean(steps)), "per_seed_finished": finished})
+    return best_temperature(tried), tried
+
+
+def best_temperature(tried: SequenceT[Mapping[str, float]]) -> float:
+    """`choose_temperature`'s rule over its summaries: the most finished, then the fewest
+    steps, then the lowest temperature."""
+    return min(tried, key=lambda r: (-r["finished"], r["steps"], r["temperature"]))["temperature"]
 
 
 def table_markdown(rows: list[dict[str, Any]]) -> str:
@@ -489,10 +526,13 @@ def plot_curves(curves: Mapping[str, Any], path: Path) -> Path:
 def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int = 0,
                    missions: int = MISSIONS, progress: bool = True,
                    command: str | None = None, max_steps: int | None = None, seeds: int = 1,
-                   houses: SequenceT[str] = HOUSES) -> list[dict[str, Any]]:
+                   houses: SequenceT[str] = HOUSES, temperature: float | None = None
+                   ) -> list[dict[str, Any]]:
     """Train the learned tree (`seeds` seeds, `seed`, `seed + 1`, ..., together), evaluate
     Manual (once) and each seed of Learned on the same missions of each house in `houses`
-    (capped at `max_steps`, default `EVAL_STEPS` of a named budget), write the folder."""
+    (capped at `max_steps`, default `EVAL_STEPS` of a named budget), write the folder. In
+    "predict" mode Learned acts at `temperature`, or when None at the one `choose_temperature`
+    picks on validation missions of the first house."""
     unknown = [h for h in houses if h not in HOUSES]
     if unknown or not houses:
         raise ExperimentError(f"houses must be some of {HOUSES}, got {tuple(houses)!r}")
@@ -500,14 +540,27 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         max_steps = EVAL_STEPS.get(budget if isinstance(budget, str) else "full", 30_000)
     budget = budget_of(budget)
     out = Path(out_dir)
+    if temperature is not None and not float(temperature) > 0:
+        raise ExperimentError(f"temperature must be > 0, got {temperature!r}")
     meta = {"experiment": "exp4", "scenario": "house_building", "budget": budget.__dict__,
-            "seed": seed, "seeds": seeds, "eval_max_steps": max_steps,
-            "eval_temperature": EVAL_TEMPERATURE, "command": command}
+            "seed": seed, "seeds": seeds, "eval_max_steps": max_steps, "command": command}
     keys = split_keys(experiment_keys(seed, seeds), 2)
     k_train, k_eval = keys[:, 0], keys[0, 1]
+    k_validate = jax.random.fold_in(k_eval, 1)
     trained = train(budget, k_train, out / "logs", progress)
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
+    if budget.eval_mode == "predict":
+        if temperature is None:
+            temperature, tried = choose_temperature(trained, worlds(houses[0]), missions,
+                                                    k_validate, max_steps)
+            meta["temperature_validation"] = {"house": houses[0], "missions": missions,
+                                              "tried": tried}
+            print("validation: " + ", ".join(f"T={r['temperature']:g} finished "
+                                             f"{r['finished']:.2f}" for r in tried)
+                  + f" -> T={temperature:g}", flush=True)
+        meta["eval_temperature"] = float(temperature)
+    temperature = EVAL_TEMPERATURE if temperature is None else float(temperature)
     rows = []
     for house in houses:
         env = worlds(house)
@@ -517,7 +570,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
                 tick = [params]
             else:
                 tree, _ = tree_for(name, trained, env, budget.eval_mode)
-                tick = [tree_for(name, trained, env, budget.eval_mode, i)[1]
+                tick = [tree_for(name, trained, env, budget.eval_mode, i, temperature)[1]
                         for i in range(trained.seeds)]
             rows.append(house_row(name, house,
                                   evaluate_each(tree, tick, env, missions, k_eval, max_steps)))
@@ -530,7 +583,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 
 __all__ = [
-    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "evaluate_each", "exp4_conclusions",
+    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES",
+    "best_temperature", "choose_temperature", "evaluate_each", "exp4_conclusions",
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
