@@ -404,10 +404,9 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
     over seeds and the rule picks from them."""
     calls = []
 
-    def fake_tree_for(configuration, trained, env, mode="predict", seed=0, temperature=1.0):
-        return "tree", {"seed": seed, "temperature": temperature}
-
     def fake_evaluator(tree, env, n, max_steps):
+        assert tree == "tree" and env == "env"
+
         def run(params, key):
             calls.append((params["seed"], params["temperature"], int(jax.random.key_data(
                 key).sum()), n, max_steps))
@@ -416,11 +415,14 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
             return built, np.full(n, 100 * t), np.zeros(n), np.zeros(n, bool)
         return run
 
-    monkeypatch.setattr(exp4, "tree_for", fake_tree_for)
     monkeypatch.setattr(exp4, "make_house_evaluator", fake_evaluator)
-    trained = exp4.Trained(trainer=None, params={}, curves={}, steps=0, seconds=0.0, seeds=2)
     key = jax.random.key(3)
-    chosen, tried = exp4.choose_temperature(trained, "env", 4, key, 50, (1.0, 4.0, 2.0))
+
+    def params_at(seed, temperature):
+        return {"seed": seed, "temperature": temperature}
+
+    chosen, tried = exp4.choose_temperature("tree", "env", params_at, 2, 4, key, 50,
+                                            (1.0, 4.0, 2.0))
     assert chosen == 4.0
     k = int(jax.random.key_data(key).sum())
     assert calls == [(s, t, k, 4, 50) for t in (1.0, 4.0, 2.0) for s in (0, 1)]
@@ -428,4 +430,5 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
     assert tried[0]["per_seed_finished"] == [0.5, 0.75] and tried[0]["finished"] == 0.625
     assert tried[1]["finished"] == 1.0 and tried[2]["steps"] == 200.0
     with pytest.raises(Exception, match="temperatures"):
-        exp4.choose_temperature(trained, "env", 4, key, 50, (1.0, -2.0))
+        exp4.choose_temperature("tree", "env", params_at, 2, 4, key, 50, (1.0, -2.0))
+

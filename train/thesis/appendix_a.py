@@ -315,13 +315,25 @@ def train_regime(regime: str, budget: str | Budget, key: jax.Array, progress: bo
 
 
 def evaluate_regime(run: RegimeRun, missions: int, key: jax.Array, max_steps: int,
-                    mode: str = "predict") -> exp4.HouseEval:
-    """Missions of the trained nested tree on the walls house from nothing."""
+                    mode: str = "predict", validation_key: jax.Array | None = None
+                    ) -> tuple[exp4.HouseEval, float | None, list[dict[str, Any]]]:
+    """Missions of the trained nested tree on the walls house from nothing, and in "predict"
+    mode the temperature it acted at: chosen on `validation_key`'s missions as Experiment 4
+    chooses (`exp4.choose_temperature`; `exp4.EVAL_TEMPERATURE` without a key), with the
+    candidates' summaries."""
     env = worlds(HOUSE)
     tree = compile_nested(env, memory=run.regime == "together_option",
                           policies=dict(run.trainer.tree.policies))
-    params = evaluation_params(run.trainer, run.params, mode)
-    return exp4.evaluate(tree, params, env, missions, key, max_steps, tally=parent_choices)
+    temperature, tried = None, []
+    if mode == "predict":
+        temperature = exp4.EVAL_TEMPERATURE
+        if validation_key is not None:
+            temperature, tried = exp4.choose_temperature(
+                tree, env, lambda i, t: evaluation_params(run.trainer, run.params, mode, t), 1,
+                missions, validation_key, max_steps)
+    params = evaluation_params(run.trainer, run.params, mode, temperature)
+    result = exp4.evaluate(tree, params, env, missions, key, max_steps, tally=parent_choices)
+    return result, temperature, tried
 
 
 def parent_choices(out: Any, obs: Any) -> jax.Array:
@@ -368,6 +380,10 @@ def summary_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def _temperature_text(t: float | None) -> str:
+    return "-" if t is None else f"{t:g}"
+
+
 def table_markdown(rows: Sequence[Mapping[str, Any]],
                    summary: Sequence[Mapping[str, Any]]) -> str:
     lines = ["| Regime | Seeds | Total ticks | Finished (mean over seeds) | 95% interval "
@@ -379,8 +395,8 @@ def table_markdown(rows: Sequence[Mapping[str, Any]],
                      f"{iv['mean']:.2f} | [{iv['low']:.2f}, {iv['high']:.2f}] | {per} |")
     lines += ["", "| Regime | Seed | Finished | Steps mean | Blocks placed mean | "
               "GatherOrBuild return | Movement return | Targeting return | "
-              "Ticks in Gather / Build |",
-              "|" + "---|" * 9]
+              "Ticks in Gather / Build | Temperature |",
+              "|" + "---|" * 10]
     for r in rows:
         nr = r["node_returns"]
         mean = r["steps"]["mean"]
@@ -389,7 +405,8 @@ def table_markdown(rows: Sequence[Mapping[str, Any]],
         lines.append(f"| {r['regime']} | {r['seed']} | {r['finished']:.2f} | "
                      f"{'-' if mean is None else f'{mean:.0f}'} | "
                      f"{r['blocks_placed']['mean']:.1f} | {nr.get(PARENT)} | "
-                     f"{nr.get(exp4.MOVEMENT)} | {nr.get(exp4.TARGETING)} | {shares} |")
+                     f"{nr.get(exp4.MOVEMENT)} | {nr.get(exp4.TARGETING)} | {shares} | "
+                     f"{_temperature_text(r.get('eval_temperature'))} |")
     return "\n".join(lines) + "\n"
 
 
@@ -498,11 +515,15 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "quick", seeds: i
     rows: list[dict[str, Any]] = []
     curves: dict[str, list[dict[str, Any]]] = {r: [] for r in regimes}
     k_eval = jax.random.key(EVAL_SEED)  # the same missions for every regime and seed
+    k_validate = jax.random.fold_in(k_eval, 1)
     for s in range(seed, seed + int(seeds)):
         for regime in regimes:
             run = train_regime(regime, budget, jax.random.key(s), progress)
-            result = evaluate_regime(run, missions, k_eval, max_steps, budget.eval_mode)
+            result, temperature, tried = evaluate_regime(run, missions, k_eval, max_steps,
+                                                         budget.eval_mode, k_validate)
             row = regime_row(run, result, s)
+            row["eval_temperature"] = temperature
+            row["temperature_validation"] = tried
             row["finished_missions"] = np.asarray(result.finished, bool).tolist()
             rows.append(row)
             curves[regime].append(run.curve)

@@ -415,23 +415,24 @@ def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
         trained.trainer, trained.seed_params(seed), mode, temperature)
 
 
-def choose_temperature(trained: Trained, env: SimWorlds, missions: int, key: jax.Array,
-                       max_steps: int, candidates: SequenceT[float] = EVAL_TEMPERATURES
+def choose_temperature(tree: CompiledTree, env: SimWorlds,
+                       params_at: Callable[[int, float], Any], seeds: int, missions: int,
+                       key: jax.Array, max_steps: int,
+                       candidates: SequenceT[float] = EVAL_TEMPERATURES
                        ) -> tuple[float, list[dict[str, Any]]]:
-    """The evaluation temperature of the Learned row: each candidate plays every seed on the
-    same `missions` validation missions (`key`, not the table's); the most missions finished
-    over the seeds wins, then the fewest steps per mission (an unfinished one counting the
-    limit), then the lowest temperature. Returns it and one summary per candidate."""
+    """The evaluation temperature of a learned tree: each candidate plays every seed
+    (`params_at(seed, temperature)`: its tick parameters) on the same `missions` validation
+    missions (`key`, not the table's); the most missions finished over the seeds wins, then the
+    fewest steps per mission (an unfinished one counting the limit), then the lowest
+    temperature. Returns it and one summary per candidate."""
     if not candidates or any(not float(t) > 0 for t in candidates):
         raise ExperimentError(f"temperatures must be > 0, got {tuple(candidates)!r}")
-    tree, _ = tree_for("Learned", trained, env)
     run = make_house_evaluator(tree, env, missions, int(max_steps))
     tried = []
     for t in candidates:
         finished, steps = [], []
-        for i in range(trained.seeds):
-            _, params = tree_for("Learned", trained, env, "predict", i, float(t))
-            built, taken, *_ = jax.device_get(run(params, key))
+        for i in range(seeds):
+            built, taken, *_ = jax.device_get(run(params_at(i, float(t)), key))
             finished.append(float(np.mean(built)))
             steps.append(float(np.mean(taken)))
         tried.append({"temperature": float(t), "finished": float(np.mean(finished)),
@@ -552,8 +553,11 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     meta["train_seconds"] = round(trained.seconds, 1)
     if budget.eval_mode == "predict":
         if temperature is None:
-            temperature, tried = choose_temperature(trained, worlds(houses[0]), missions,
-                                                    k_validate, max_steps)
+            env = worlds(houses[0])
+            tree, _ = tree_for("Learned", trained, env)
+            temperature, tried = choose_temperature(
+                tree, env, lambda i, t: tree_for("Learned", trained, env, "predict", i, t)[1],
+                trained.seeds, missions, k_validate, max_steps)
             meta["temperature_validation"] = {"house": houses[0], "missions": missions,
                                               "tried": tried}
             print("validation: " + ", ".join(f"T={r['temperature']:g} finished "
