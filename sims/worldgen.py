@@ -140,32 +140,39 @@ def terrain_with_trees(
     return grid.astype(jnp.int8)
 
 
+def ring_walk(x0: int, z0: int, size: int) -> list[tuple[int, int]]:
+    """The (x, z) cells on the rim of the square [x0, x0+size) x [z0, z0+size), in the order
+    of a walk around it: along the -z side, then +x, +z and -x; each next to the one before."""
+    if size == 1:
+        return [(x0, z0)]
+    last = size - 1
+    front = [(x0 + i, z0) for i in range(last)]
+    right = [(x0 + last, z0 + i) for i in range(last)]
+    back = [(x0 + last - i, z0 + last) for i in range(last)]
+    left = [(x0, z0 + last - i) for i in range(last)]
+    return front + right + back + left
+
+
 def house_blueprint(
     x0: int, y0: int, z0: int, size: int = 5, wall_height: int = 2, roof: bool = True
 ) -> tuple[tuple[int, int, int, int], ...]:
     """A planks house on the square [x0, x0+size) x [z0, z0+size) on y0: walls with a two-high
     door in the middle of the -z wall (one entry, its lower cell; the cell above is the door's),
     then a roof laid from the rim inward, so every block touches one placed before it (or the
-    ground)."""
+    ground). Each layer and each roof ring goes around the house (`ring_walk`), so the next
+    block is beside the last and a builder never has to cross the house to reach it."""
     out = []
     door = (x0 + size // 2, y0, z0)
     door_top = (door[0], y0 + 1, z0)
-    ring = [
-        (x, z)
-        for x in range(x0, x0 + size)
-        for z in range(z0, z0 + size)
-        if x in (x0, x0 + size - 1) or z in (z0, z0 + size - 1)
-    ]
     for dy in range(wall_height):
-        for x, z in ring:
+        for x, z in ring_walk(x0, z0, size):
             if (x, y0 + dy, z) == door_top:
                 continue
             block = B.DOOR if (x, y0 + dy, z) == door else B.PLANKS
             out.append((x, y0 + dy, z, int(block)))
     if roof:
         top = y0 + wall_height
-        cells = [(x, z) for x in range(x0, x0 + size) for z in range(z0, z0 + size)]
-        depth = [min(x - x0, x0 + size - 1 - x, z - z0, z0 + size - 1 - z) for x, z in cells]
-        for _, (x, z) in sorted(zip(depth, cells, strict=True), key=lambda p: p[0]):
-            out.append((x, top, z, int(B.PLANKS)))
+        for depth in range((size + 1) // 2):
+            for x, z in ring_walk(x0 + depth, z0 + depth, size - 2 * depth):
+                out.append((x, top, z, int(B.PLANKS)))
     return tuple(out)

@@ -8,7 +8,7 @@ from _worlds import scenario
 
 import sims
 from sims import constants as const
-from sims.worldgen import house_blueprint
+from sims.worldgen import house_blueprint, ring_walk
 
 
 @pytest.mark.parametrize("name", sorted(sims.SCENARIOS))
@@ -93,6 +93,29 @@ def test_house_blueprint_order_is_legal_and_terrain_has_trees():
     assert kinds.count(const.Block.DOOR) == 1 and len(kinds) == 16 * 2 - 1 + 25
     walls_only, s2 = scenario("house_building", roof=False)
     assert len(s2.blueprint) == 31
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 5, 6])
+def test_ring_walk_goes_around_the_rim_one_neighbour_at_a_time(size):
+    walk = ring_walk(3, 7, size)
+    rim = {(x, z) for x in range(3, 3 + size) for z in range(7, 7 + size)
+           if x in (3, 2 + size) or z in (7, 6 + size)}
+    assert len(walk) == len(rim) and set(walk) == rim  # every rim cell once
+    for (x, z), (u, w) in zip(walk, walk[1:] + walk[:1], strict=True):
+        assert abs(x - u) + abs(z - w) == (0 if size == 1 else 1)  # a closed walk
+
+
+def test_each_wall_layer_and_roof_ring_is_built_around_the_house():
+    """Consecutive blocks of a layer (the door's upper half skipped) and of a roof ring are
+    neighbours, so the builder never crosses the house for the next one."""
+    blueprint = house_blueprint(10, 4, 10)
+    for a, b in zip(blueprint, blueprint[1:], strict=False):
+        step = sum(abs(p - q) for p, q in zip(a[:3], b[:3], strict=True))
+        same_layer = a[1] == b[1]
+        ring_change = a[1] == 6 and max(abs(a[0] - 12), abs(a[2] - 12)) != max(
+            abs(b[0] - 12), abs(b[2] - 12))
+        if same_layer and not ring_change:
+            assert step <= 2, (a, b)  # beside it (2: around the skipped upper half of the door)
 
 
 def test_invalid_scenarios_are_refused_with_the_culprit_named():
