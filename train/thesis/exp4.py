@@ -401,6 +401,11 @@ def train(budget: str | Budget, key: jax.Array, log_dir: str | Path | None = Non
                    result.params, result.seeds)
 
 
+def train_keys(seed: int = 0, seeds: int = 1) -> jax.Array:
+    """The stacked training keys of `run_experiment`'s seeds `seed..seed+seeds-1`."""
+    return split_keys(experiment_keys(seed, seeds), 2)[:, 0]
+
+
 def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
              mode: str = "predict", seed: int = 0,
              temperature: float = EVAL_TEMPERATURE) -> tuple[CompiledTree, Any]:
@@ -527,13 +532,14 @@ def plot_curves(curves: Mapping[str, Any], path: Path) -> Path:
 def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int = 0,
                    missions: int = MISSIONS, progress: bool = True,
                    command: str | None = None, max_steps: int | None = None, seeds: int = 1,
-                   houses: SequenceT[str] = HOUSES, temperature: float | None = None
-                   ) -> list[dict[str, Any]]:
-    """Train the learned tree (`seeds` seeds, `seed`, `seed + 1`, ..., together), evaluate
-    Manual (once) and each seed of Learned on the same missions of each house in `houses`
-    (capped at `max_steps`, default `EVAL_STEPS` of a named budget), write the folder. In
-    "predict" mode Learned acts at `temperature`, or when None at the one `choose_temperature`
-    picks on validation missions of the first house."""
+                   houses: SequenceT[str] = HOUSES, temperature: float | None = None,
+                   trained: Trained | None = None) -> list[dict[str, Any]]:
+    """Train the learned tree (`seeds` seeds, `seed`, `seed + 1`, ..., together, on
+    `train_keys`; or take `trained`, made by `train` on them), evaluate Manual (once) and each
+    seed of Learned on the same missions of each house in `houses` (capped at `max_steps`,
+    default `EVAL_STEPS` of a named budget), write the folder. In "predict" mode Learned acts
+    at `temperature`, or when None at the one `choose_temperature` picks on validation
+    missions of the first house."""
     unknown = [h for h in houses if h not in HOUSES]
     if unknown or not houses:
         raise ExperimentError(f"houses must be some of {HOUSES}, got {tuple(houses)!r}")
@@ -545,10 +551,12 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         raise ExperimentError(f"temperature must be > 0, got {temperature!r}")
     meta = {"experiment": "exp4", "scenario": "house_building", "budget": budget.__dict__,
             "seed": seed, "seeds": seeds, "eval_max_steps": max_steps, "command": command}
-    keys = split_keys(experiment_keys(seed, seeds), 2)
-    k_train, k_eval = keys[:, 0], keys[0, 1]
+    if trained is not None and trained.seeds != seeds:
+        raise ExperimentError(f"trained has {trained.seeds} seed(s), seeds={seeds}")
+    k_eval = split_keys(experiment_keys(seed, seeds), 2)[0, 1]
     k_validate = jax.random.fold_in(k_eval, 1)
-    trained = train(budget, k_train, out / "logs", progress)
+    if trained is None:
+        trained = train(budget, train_keys(seed, seeds), out / "logs", progress)
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
     if budget.eval_mode == "predict":
@@ -594,5 +602,6 @@ __all__ = [
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
     "learning_setup", "on_marker", "make_house_evaluator", "manual_tree", "movement_node",
     "place", "plan", "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train",
+    "train_keys",
     "tree_for", "worlds", "write_results",
 ]
