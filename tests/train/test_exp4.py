@@ -386,6 +386,9 @@ def test_run_experiment_refuses_an_unknown_house_before_training(tmp_path):
         exp4.run_experiment(tmp_path, budget="tiny", houses=())
     with pytest.raises(ExperimentError, match="temperature"):
         exp4.run_experiment(tmp_path, budget="tiny", temperature=0.0)
+    one_seed = exp4.Trained(trainer=None, params={}, curves={}, steps=0, seconds=0.0)
+    with pytest.raises(ExperimentError, match="1 seed"):
+        exp4.run_experiment(tmp_path, budget="tiny", seeds=2, trained=one_seed)
     assert not any(tmp_path.iterdir())
 
 
