@@ -12,13 +12,15 @@ once, inside one tree.
   `evaluate_each` the same missions for each seed's parameters;
 - `run_experiment(out, seeds=N)`: trains the learned tree (on walls and roof; N seeds together,
   `train.nodes.seeds`), evaluates Manual once and each Learned seed on the same missions of the
-  walls-only and the full house, and writes `table.md`, `table.json` (rows per seed and with
+  walls-only and the full house (Learned at the temperature `choose_temperature` picks on
+  validation missions), and writes `table.md`, `table.json` (rows per seed and with
   95% intervals, `train.thesis.stats`, and the thesis's claims judged on them,
   `conclusions.CLAIMS["exp4"]`), `curves.json`, `learning_curves.png` (Figure 43) and
   `steps.png` (Figure 44) under `out`.
 
 Departures from the thesis: Targeting learns from Table 7's row plus an aim shaping term;
-training missions start part-way through the house (`house_worlds`).
+training missions start part-way through the house (`house_worlds`); Learned's evaluation
+temperature is chosen per run on validation missions (`choose_temperature`).
 """
 
 from __future__ import annotations
