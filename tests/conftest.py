@@ -45,19 +45,19 @@ def pytest_configure(config: pytest.Config) -> None:
     from jax import monitoring
 
     log = open(path, "a", buffering=1)  # noqa: SIM115 (lives as long as the session)
-    hits = {"n": 0}
+    hit = {"last": False}  # a cache hit is recorded just before its compile's duration
 
     def on_event(event: str, **kwargs: object) -> None:
         if event == "/jax/compilation_cache/cache_hits":
-            hits["n"] += 1
+            hit["last"] = True
 
     def on_duration(event: str, secs: float, **kwargs: object) -> None:
         if event.startswith("/jax/core/compile/"):
-            hit = event.endswith("backend_compile_duration") and hits["n"] > 0
-            hits["n"] = 0 if event.endswith("backend_compile_duration") else hits["n"]
+            backend = event.endswith("backend_compile_duration")
+            was_hit, hit["last"] = backend and hit["last"], hit["last"] and not backend
             log.write(json.dumps({"test": _current_test["id"], "event": event.rsplit("/", 1)[1],
                                   "fun": kwargs.get("fun_name"), "secs": round(secs, 3),
-                                  "hit": hit}) + "\n")
+                                  "hit": was_hit}) + "\n")
 
     monitoring.register_event_listener(on_event)
     monitoring.register_event_duration_secs_listener(on_duration)

@@ -418,8 +418,15 @@ def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
     if trained is None:
         raise ExperimentError("the Learned configuration needs a trained tree")
     policies = dict(trained.trainer.tree.policies)
-    return compile_house(learned_tree(), env, policies), evaluation_params(
-        trained.trainer, trained.seed_params(seed), mode, temperature)
+    return compile_house(learned_tree(), env, policies), learned_params(trained, seed, mode,
+                                                                          temperature)
+
+
+def learned_params(trained: Trained, seed: int = 0, mode: str = "predict",
+                   temperature: float = EVAL_TEMPERATURE) -> dict[str, Any]:
+    """Learned's tick parameters for seed `seed`, acting as `mode` says at `temperature`
+    (`tree_for` without compiling the tree again)."""
+    return evaluation_params(trained.trainer, trained.seed_params(seed), mode, temperature)
 
 
 def choose_temperature(tree: CompiledTree, env: SimWorlds,
@@ -566,7 +573,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
             env = worlds(houses[0])
             tree, _ = tree_for("Learned", trained, env)
             temperature, tried = choose_temperature(
-                tree, env, lambda i, t: tree_for("Learned", trained, env, "predict", i, t)[1],
+                tree, env, lambda i, t: learned_params(trained, i, "predict", t),
                 trained.seeds, missions, k_validate, max_steps)
             meta["temperature_validation"] = {"house": houses[0], "missions": missions,
                                               "tried": tried}
@@ -584,7 +591,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
                 tick = [params]
             else:
                 tree, _ = tree_for(name, trained, env, budget.eval_mode)
-                tick = [tree_for(name, trained, env, budget.eval_mode, i, temperature)[1]
+                tick = [learned_params(trained, i, budget.eval_mode, temperature)
                         for i in range(trained.seeds)]
             rows.append(house_row(name, house,
                                   evaluate_each(tree, tick, env, missions, k_eval, max_steps)))
@@ -602,7 +609,8 @@ __all__ = [
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
-    "learning_setup", "on_marker", "make_house_evaluator", "manual_tree", "movement_node",
+    "learned_params", "learning_setup", "on_marker", "make_house_evaluator", "manual_tree",
+    "movement_node",
     "place", "plan", "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train",
     "train_keys",
     "tree_for", "worlds", "write_results",
