@@ -15,6 +15,7 @@ from sims.constants import Block, Item, Recipe
 from train.nodes.rewards import NodeTrace
 from train.nodes.trainer import make_tree_trainer
 from train.thesis import exp4
+from train.thesis.budgets import ExperimentError
 from train.thesis.house_leaves import (
     AIMING,
     FORGET_LOG,
@@ -401,6 +402,30 @@ def test_best_temperature_takes_most_finished_then_fewest_steps_then_the_lowest(
     assert exp4.best_temperature(tried((8, 0.5, 3000), (2, 0.5, 3000), (4, 0.5, 3000))) == 2
 
 
+def test_best_temperature_by_censored_steps_weighs_a_failure_at_the_limit():
+    def tried(*rows):
+        return [{"temperature": t, "finished": f, "steps": 0.0, "censored_steps": c}
+                for t, f, c in rows]
+
+    slow = {"Movement": 8.0, "Targeting": 8.0}  # finishes more, slowly
+    quick = {"Movement": 2.0, "Targeting": 8.0}
+    assert exp4.best_temperature(tried((slow, 0.9, 6000), (quick, 0.84, 4900)),
+                                 "censored_steps") == quick
+    assert exp4.best_temperature(tried((slow, 0.9, 6000), (quick, 0.84, 4900))) == slow
+    tie = tried(({"Movement": 4.0, "Targeting": 2.0}, 0.8, 5000), (quick, 0.8, 5000))
+    assert exp4.best_temperature(tie, "censored_steps") == quick  # then the lowest, per node
+    with pytest.raises(ExperimentError, match="objective"):
+        exp4.best_temperature(tie, "fastest")
+
+
+def test_temperature_grid_combines_each_nodes_candidates():
+    grid = exp4.temperature_grid({"A": (1.0, 2.0), "B": (3.0,)})
+    assert grid == ({"A": 1.0, "B": 3.0}, {"A": 2.0, "B": 3.0})
+    default = exp4.temperature_grid()
+    assert len(default) == np.prod([len(v) for v in exp4.NODE_TEMPERATURES.values()])
+    assert set(default[0]) == {exp4.MOVEMENT, exp4.TARGETING}
+
+
 def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_missions(
         monkeypatch):
     """Each candidate plays every seed on the same missions and key; the summaries average
@@ -434,4 +459,15 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
     assert tried[1]["finished"] == 1.0 and tried[2]["steps"] == 200.0
     with pytest.raises(Exception, match="temperatures"):
         exp4.choose_temperature("tree", "env", params_at, 2, 4, key, 50, (1.0, -2.0))
+    # per-node candidates, ranked by steps with an unfinished mission counted at the limit
+    calls.clear()
+    grid = ({"m": 1.0}, {"m": 4.0})
+    chosen, tried = exp4.choose_temperature(
+        "tree", "env", lambda s, t: {"seed": s, "temperature": t["m"]}, 2, 4, key, 50, grid,
+        "censored_steps")
+    assert chosen == {"m": 1.0} and [r["temperature"] for r in tried] == list(grid)
+    # T=1: seed 0 finishes 2 of 4 at 100 steps, seed 1 3 of 4; the others count 50 each
+    assert tried[0]["censored_steps"] == pytest.approx(((2 * 100 + 2 * 50) / 4
+                                                        + (3 * 100 + 50) / 4) / 2)
+    assert tried[1]["censored_steps"] == pytest.approx(400.0)
 

@@ -95,6 +95,12 @@ def test_evaluation_params_say_how_each_node_acts():
     assert float(ex.evaluation_params(trainer, params, "greedy")["Fight"]["explore"]) == 0.0
     with pytest.raises(ExperimentError, match="temperature"):
         ex.evaluation_params(trainer, params, "predict", 0.0)
+    per_node = ex.evaluation_params(trainer, params, "predict", {"Fight": 3.0})["Fight"]
+    assert float(per_node["temperature"]) == pytest.approx(3.0)
+    with pytest.raises(ExperimentError, match="'Fight'"):
+        ex.evaluation_params(trainer, params, "predict", {"Other": 3.0})
+    with pytest.raises(ExperimentError, match="temperature"):
+        ex.evaluation_params(trainer, params, "predict", {"Fight": -1.0})
 
 
 def test_experiments_2_and_3_evaluate_at_experiment_1s_temperature():

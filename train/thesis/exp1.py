@@ -403,13 +403,16 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
 
 
 def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "predict",
-                      temperature: float | None = None) -> dict[str, Any]:
+                      temperature: float | Mapping[str, float] | None = None) -> dict[str, Any]:
     """The tick parameters a trained tree is evaluated with (see `Budget.eval_mode`); `mode`
     "predict" softmaxes DQN nodes' Q-values at `temperature` reward units (default
-    `PREDICT_TEMPERATURE`)."""
-    t = PREDICT_TEMPERATURE if temperature is None else float(temperature)
-    if not t > 0:
-        raise ExperimentError(f"evaluation temperature must be > 0, got {temperature!r}")
+    `PREDICT_TEMPERATURE`), one for every node or a mapping from each DQN node's name to its
+    own."""
+    per_node = temperature if isinstance(temperature, Mapping) else None
+    t = PREDICT_TEMPERATURE if temperature is None or per_node is not None else float(temperature)
+    for value in (per_node or {"": t}).values():
+        if not float(value) > 0:
+            raise ExperimentError(f"evaluation temperature must be > 0, got {temperature!r}")
     if mode == "greedy":
         return trainer.greedy_params(params)
     if mode not in EVAL_MODES:
@@ -419,7 +422,10 @@ def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str
         if bound.learner.kind == "ppo":
             explore[name] = 1.0
         elif mode == "predict":
-            temperatures[name] = t
+            if per_node is not None and name not in per_node:
+                raise ExperimentError(f"evaluation temperature: no entry for the DQN node "
+                                      f"{name!r} in {dict(per_node)!r}")
+            temperatures[name] = t if per_node is None else float(per_node[name])
         else:
             explore[name] = bound.config.exploration_final_eps
     return trainer.act_params(params, explore, temperatures)

@@ -25,6 +25,7 @@ temperature is chosen per run on validation missions (`choose_temperature`).
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from collections.abc import Callable, Mapping
@@ -90,6 +91,15 @@ EVAL_TEMPERATURES = (1.0, 2.0, 4.0, 8.0)
 """The candidates `choose_temperature` tries, in the nodes' (scaled) Q units: greedy, the
 nodes loop at a face or in a pit, and how much noise breaks the loops is a property of the
 trained Q-values, so each run picks it on validation missions, not on the table's."""
+
+NODE_TEMPERATURES = {MOVEMENT: (1.0, 2.0, 4.0, 8.0), TARGETING: (2.0, 8.0)}
+"""Per learning node, the temperatures `run_experiment` combines into its candidates
+(`temperature_grid`): the nodes' Q-values have their own scales (Table 7's rewards, scaled by
+`MOVEMENT_SCALE` and `TARGETING_SCALE`), so one temperature for both is either too cold for
+Targeting's loops or random walk for Movement."""
+
+Temperature = float | Mapping[str, float]
+"""An evaluation temperature: one for every DQN node, or one per node name."""
 
 EVAL_STEPS = {"full": 30_000, "quick": 12_000, "demo": 12_000, "tiny": 300}
 """The longest evaluation mission per budget (the scenario's own limit for 'full')."""
@@ -410,7 +420,7 @@ def train_keys(seed: int = 0, seeds: int = 1) -> jax.Array:
 
 def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
              mode: str = "predict", seed: int = 0,
-             temperature: float = EVAL_TEMPERATURE) -> tuple[CompiledTree, Any]:
+             temperature: Temperature = EVAL_TEMPERATURE) -> tuple[CompiledTree, Any]:
     """The compiled tree and tick parameters of a configuration (Learned's seed `seed`, acting
     as `mode` says: `Budget.eval_mode`, DQN at `temperature`)."""
     if configuration == "Manual":
@@ -423,41 +433,81 @@ def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
 
 
 def learned_params(trained: Trained, seed: int = 0, mode: str = "predict",
-                   temperature: float = EVAL_TEMPERATURE) -> dict[str, Any]:
+                   temperature: Temperature = EVAL_TEMPERATURE) -> dict[str, Any]:
     """Learned's tick parameters for seed `seed`, acting as `mode` says at `temperature`
     (`tree_for` without compiling the tree again)."""
     return evaluation_params(trained.trainer, trained.seed_params(seed), mode, temperature)
 
 
+def temperature_grid(per_node: Mapping[str, SequenceT[float]] = NODE_TEMPERATURES
+                     ) -> tuple[dict[str, float], ...]:
+    """Every combination of the nodes' candidate temperatures, as per-node mappings."""
+    names = list(per_node)
+    return tuple(dict(zip(names, combo, strict=True))
+                 for combo in itertools.product(*(per_node[n] for n in names)))
+
+
+OBJECTIVES = ("finished", "censored_steps")
+
+
 def choose_temperature(tree: CompiledTree, env: SimWorlds,
-                       params_at: Callable[[int, float], Any], seeds: int, missions: int,
+                       params_at: Callable[[int, Temperature], Any], seeds: int, missions: int,
                        key: jax.Array, max_steps: int,
-                       candidates: SequenceT[float] = EVAL_TEMPERATURES
-                       ) -> tuple[float, list[dict[str, Any]]]:
-    """The evaluation temperature of a learned tree: each candidate plays every seed
-    (`params_at(seed, temperature)`: its tick parameters) on the same `missions` validation
-    missions (`key`, not the table's); the most missions finished over the seeds wins, then the
-    fewest steps per mission (an unfinished one counting the limit), then the lowest
-    temperature. Returns it and one summary per candidate."""
-    if not candidates or any(not float(t) > 0 for t in candidates):
+                       candidates: SequenceT[Temperature] = EVAL_TEMPERATURES,
+                       objective: str = "finished") -> tuple[Temperature, list[dict[str, Any]]]:
+    """The evaluation temperature of a learned tree: each candidate (one temperature, or one
+    per node) plays every seed (`params_at(seed, temperature)`: its tick parameters) on the
+    same `missions` validation missions (`key`, not the table's); `best_temperature` picks by
+    `objective`. Returns it and one summary per candidate."""
+    if objective not in OBJECTIVES:
+        raise ExperimentError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    values = [v for t in candidates for v in (t.values() if isinstance(t, Mapping) else [t])]
+    if not candidates or any(not float(v) > 0 for v in values):
         raise ExperimentError(f"temperatures must be > 0, got {tuple(candidates)!r}")
     run = make_house_evaluator(tree, env, missions, int(max_steps))
     tried = []
     for t in candidates:
-        finished, steps = [], []
+        t = dict(t) if isinstance(t, Mapping) else float(t)
+        finished, steps, censored = [], [], []
         for i in range(seeds):
-            built, taken, *_ = jax.device_get(run(params_at(i, float(t)), key))
+            built, taken, *_ = jax.device_get(run(params_at(i, t), key))
+            built = np.asarray(built, bool)
             finished.append(float(np.mean(built)))
             steps.append(float(np.mean(taken)))
-        tried.append({"temperature": float(t), "finished": float(np.mean(finished)),
-                      "steps": float(np.mean(steps)), "per_seed_finished": finished})
-    return best_temperature(tried), tried
+            censored.append(float(np.mean(np.where(built, taken, max_steps))))
+        tried.append({"temperature": t, "finished": float(np.mean(finished)),
+                      "steps": float(np.mean(steps)), "censored_steps": float(np.mean(censored)),
+                      "per_seed_finished": finished})
+    return best_temperature(tried, objective), tried
 
 
-def best_temperature(tried: SequenceT[Mapping[str, float]]) -> float:
-    """`choose_temperature`'s rule over its summaries: the most finished, then the fewest
-    steps, then the lowest temperature."""
-    return min(tried, key=lambda r: (-r["finished"], r["steps"], r["temperature"]))["temperature"]
+def best_temperature(tried: SequenceT[Mapping[str, Any]], objective: str = "finished"
+                     ) -> Temperature:
+    """`choose_temperature`'s rule over its summaries. "finished": the most finished, then the
+    fewest steps; "censored_steps": the fewest steps per mission with an unfinished one counted
+    at the limit (the expected time to build), then the most finished; then the lowest
+    temperature (per node in the candidates' order)."""
+    def lowest(t):
+        return tuple(t.values()) if isinstance(t, Mapping) else (t,)
+
+    if objective == "finished":
+        def rank(r):
+            return (-r["finished"], r["steps"], lowest(r["temperature"]))
+    elif objective == "censored_steps":
+        def rank(r):
+            return (r["censored_steps"], -r["finished"], lowest(r["temperature"]))
+    else:
+        raise ExperimentError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    return min(tried, key=rank)["temperature"]
+
+
+def temperature_text(t: Temperature | None) -> str:
+    """"T=4" or "Movement T=2, Targeting T=8"."""
+    if t is None:
+        return "-"
+    if isinstance(t, Mapping):
+        return ", ".join(f"{name} T={float(v):g}" for name, v in t.items())
+    return f"T={float(t):g}"
 
 
 def table_markdown(rows: list[dict[str, Any]]) -> str:
@@ -541,14 +591,15 @@ def plot_curves(curves: Mapping[str, Any], path: Path) -> Path:
 def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int = 0,
                    missions: int = MISSIONS, progress: bool = True,
                    command: str | None = None, max_steps: int | None = None, seeds: int = 1,
-                   houses: SequenceT[str] = HOUSES, temperature: float | None = None,
+                   houses: SequenceT[str] = HOUSES, temperature: Temperature | None = None,
                    trained: Trained | None = None) -> list[dict[str, Any]]:
     """Train the learned tree (`seeds` seeds, `seed`, `seed + 1`, ..., together, on
     `train_keys`; or take `trained`, made by `train` on them), evaluate Manual (once) and each
     seed of Learned on the same missions of each house in `houses` (capped at `max_steps`,
     default `EVAL_STEPS` of a named budget), write the folder. In "predict" mode Learned acts
-    at `temperature`, or when None at the one `choose_temperature` picks on validation
-    missions of the first house."""
+    at `temperature` (one, or one per node), or when None at the per-node temperatures
+    (`temperature_grid`) with the fewest steps per mission, an unfinished one counted at the
+    limit, on validation missions of the first house (`choose_temperature`)."""
     unknown = [h for h in houses if h not in HOUSES]
     if unknown or not houses:
         raise ExperimentError(f"houses must be some of {HOUSES}, got {tuple(houses)!r}")
@@ -556,8 +607,10 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         max_steps = EVAL_STEPS.get(budget if isinstance(budget, str) else "full", 30_000)
     budget = budget_of(budget)
     out = Path(out_dir)
-    if temperature is not None and not float(temperature) > 0:
-        raise ExperimentError(f"temperature must be > 0, got {temperature!r}")
+    if temperature is not None:
+        given = temperature.values() if isinstance(temperature, Mapping) else [temperature]
+        if not all(float(v) > 0 for v in given):
+            raise ExperimentError(f"temperature must be > 0, got {temperature!r}")
     meta = {"experiment": "exp4", "scenario": "house_building", "budget": budget.__dict__,
             "seed": seed, "seeds": seeds, "eval_max_steps": max_steps, "command": command}
     if trained is not None and trained.seeds != seeds:
@@ -574,14 +627,18 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
             tree, _ = tree_for("Learned", trained, env)
             temperature, tried = choose_temperature(
                 tree, env, lambda i, t: learned_params(trained, i, "predict", t),
-                trained.seeds, missions, k_validate, max_steps)
+                trained.seeds, missions, k_validate, max_steps, temperature_grid(),
+                "censored_steps")
             meta["temperature_validation"] = {"house": houses[0], "missions": missions,
-                                              "tried": tried}
-            print("validation: " + ", ".join(f"T={r['temperature']:g} finished "
-                                             f"{r['finished']:.2f}" for r in tried)
-                  + f" -> T={temperature:g}", flush=True)
-        meta["eval_temperature"] = float(temperature)
-    temperature = EVAL_TEMPERATURE if temperature is None else float(temperature)
+                                              "objective": "censored_steps", "tried": tried}
+            print("validation: " + "; ".join(
+                f"{temperature_text(r['temperature'])} finished {r['finished']:.2f}, "
+                f"{r['censored_steps']:.0f} steps" for r in tried)
+                  + f" -> {temperature_text(temperature)}", flush=True)
+        meta["eval_temperature"] = (dict(temperature) if isinstance(temperature, Mapping)
+                                    else float(temperature))
+    if temperature is None:
+        temperature = EVAL_TEMPERATURE
     rows = []
     for house in houses:
         env = worlds(house)
@@ -604,8 +661,9 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 
 __all__ = [
-    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES",
-    "best_temperature", "choose_temperature", "evaluate_each", "exp4_conclusions",
+    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "NODE_TEMPERATURES",
+    "OBJECTIVES", "Temperature", "best_temperature", "choose_temperature", "temperature_grid",
+    "temperature_text", "evaluate_each", "exp4_conclusions",
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
