@@ -140,6 +140,33 @@ def test_places_a_block_on_the_face_it_aims_at(env):
     assert int(obs["blocks_left"]) == left - 1
 
 
+def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(env):
+    """`house_oracle`'s Targeting rule, stepped on a real world as the test above steps it (the
+    same eager simulator ops), is aimed within ceil(|yaw| / 5) + ceil(|pitch| / 5) ticks."""
+    import math
+
+    from sims.commands import make, noop
+    from train.thesis.house_oracle import oracle_targeting
+    from train.thesis.spaces import TARGETING_TURN
+
+    obs, world = env.reset(jax.random.key(3))
+    world = world.replace(agent=world.agent.replace(
+        pos=jnp.asarray([10.5, float(obs["target_cell"][1]), 8.6], jnp.float32),
+        inventory=world.agent.inventory.at[Item.PLANKS].set(5),
+        selected=jnp.asarray(int(Item.PLANKS), world.agent.selected.dtype)))
+    obs, world, *_ = env.step(jax.random.key(0), world, make())
+    bound = math.ceil(abs(float(obs["face_yaw"])) / TARGETING_TURN) + math.ceil(
+        abs(float(obs["face_pitch"])) / TARGETING_TURN)
+    aim = oracle_targeting()
+    for tick in range(bound + 1):
+        if bool(obs["target_aimed"]):
+            break
+        command = dict(noop(), **aim.fn(obs, _Board({})).command)
+        obs, world, *_ = env.step(jax.random.key(0), world, command)
+    assert bool(obs["target_aimed"]), (tick, float(obs["face_yaw"]), float(obs["face_pitch"]))
+    assert tick <= bound
+
+
 def _trace():
     return NodeTrace(jnp.asarray(True), jnp.asarray(1), jnp.asarray(0), None)
 

@@ -1,22 +1,19 @@
 """The hand-written policies over the learned nodes' action sets (`train.thesis.house_oracle`):
-they issue only their action set's commands, choose as documented, and aim onto a real face in
-the ticks the Targeting turn allows."""
+they issue only their action set's commands and choose as documented (their aim onto a real
+face is tested in test_exp4, beside the simulator steps it shares)."""
 
 from __future__ import annotations
 
-import math
-
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from sims import commands
-from sims.constants import Block, Item
+from sims.constants import Block
 from train.thesis import exp4
 from train.thesis import house_oracle as oracle
 from train.thesis.house_leaves import GOAL
-from train.thesis.spaces import TARGETING_TURN, house_actions
+from train.thesis.spaces import house_actions
 
 
 class _Board(dict):
@@ -95,26 +92,6 @@ def test_movement_turns_walks_jumps_and_side_steps(env):
     walled = pick([13.0, 4.0, 12.0, 0.0], blocked=feet,
                   surroundings=_around(c112=Block.PLANKS, c122=Block.PLANKS))
     assert walled in ("move E", "move W")
-
-
-def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(env):
-    obs, world = env.reset(jax.random.key(3))
-    world = world.replace(agent=world.agent.replace(
-        pos=jnp.asarray([10.5, float(obs["target_cell"][1]), 8.6], jnp.float32),
-        inventory=world.agent.inventory.at[Item.PLANKS].set(5),
-        selected=jnp.asarray(int(Item.PLANKS), world.agent.selected.dtype)))
-    obs, world, *_ = env.step(jax.random.key(0), world, commands.noop())
-    bound = math.ceil(abs(float(obs["face_yaw"])) / TARGETING_TURN) + math.ceil(
-        abs(float(obs["face_pitch"])) / TARGETING_TURN)
-    aim = oracle.oracle_targeting()
-    step = jax.jit(env.step)
-    for tick in range(bound + 1):
-        if bool(obs["target_aimed"]):
-            break
-        command = dict(commands.noop(), **aim.fn(obs, _Board({})).command)
-        obs, world, *_ = step(jax.random.key(0), world, command)
-    assert bool(obs["target_aimed"]), (tick, float(obs["face_yaw"]), float(obs["face_pitch"]))
-    assert tick <= bound
 
 
 def test_measure_bound_pairs_the_missions_both_finish(tmp_path, monkeypatch):
