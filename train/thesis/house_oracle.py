@@ -5,7 +5,7 @@ rules that pick, each tick, one action of the node's action set (`spaces.house_a
 issue exactly that action's command. What it achieves bounds what the learning nodes can reach
 with their actions and observations: if it finishes the walls in about Manual's steps, a
 learned tree that takes several times as many is bounded by its learning, not by its action
-set (issue 15's steps target).
+set (Table 8's steps).
 """
 
 from __future__ import annotations
@@ -25,12 +25,8 @@ from sims.house import towards
 from train.thesis.house_leaves import AIM, GOAL, can_step_up, head_blocked
 from train.thesis.spaces import house_actions
 
-# Indices into `house_actions(targeting)`: 8 moves in `commands.COMPASS` order, then the turns.
-N, NE, E, W, NW = 0, 1, 2, 6, 7
-TURN_LEFT, TURN_RIGHT = 8, 9
-PITCH_UP, PITCH_DOWN = 10, 11  # Targeting only
-MOVE_JUMP = 10  # Movement's jump (Targeting's is 12)
-TARGET_NO_OP = 13
+_MOVE = {a.name: i for i, a in enumerate(house_actions(targeting=False))}
+_AIM = {a.name: i for i, a in enumerate(house_actions(targeting=True))}
 FACING = 30.0
 """Movement's rule walks once the goal lies within this many degrees of the view (so that the
 blocked sensors, which look ahead, look where it walks); beyond, it turns."""
@@ -39,7 +35,9 @@ blocked sensors, which look ahead, look where it walks); beyond, it turns."""
 def choose_from(name: str, actions: Sequence[Action],
                 choose: Callable[[dict, dict], jax.Array]) -> Action:
     """An Action that each tick issues the command of `actions[choose(obs, bb)]`, RUNNING: a
-    policy over a learning node's action set that can issue nothing else."""
+    policy over a learning node's action set that can issue nothing else. It writes every field
+    any of the actions sets, the chosen action's values and the no-op's for the fields that
+    action leaves alone (a learning node leaves those as the tick had them)."""
     noop = commands.noop()
 
     def fn(obs, bb):
@@ -62,19 +60,22 @@ def movement_choice(obs, bb) -> jax.Array:
     _, yaw, _ = towards(obs, bb[GOAL][:3])
     blocked = obs["blocked"][0] | head_blocked(obs)
     jump = blocked & can_step_up(obs) & ~head_blocked(obs)
-    walk = jnp.where(yaw > 22.5, NE, jnp.where(yaw < -22.5, NW, N))
-    step = jnp.where(jump, MOVE_JUMP, jnp.where(blocked, jnp.where(yaw >= 0, E, W), walk))
-    return jnp.where(jnp.abs(yaw) > FACING, jnp.where(yaw < 0, TURN_LEFT, TURN_RIGHT), step)
+    walk = jnp.where(yaw > 22.5, _MOVE["move NE"],
+                     jnp.where(yaw < -22.5, _MOVE["move NW"], _MOVE["move N"]))
+    side = jnp.where(yaw >= 0, _MOVE["move E"], _MOVE["move W"])
+    step = jnp.where(jump, _MOVE["jump"], jnp.where(blocked, side, walk))
+    turn = jnp.where(yaw < 0, _MOVE["turn left"], _MOVE["turn right"])
+    return jnp.where(jnp.abs(yaw) > FACING, turn, step)
 
 
 def targeting_choice(obs, bb) -> jax.Array:
     """Turn (or pitch) toward the face along its larger angle, a step of the node's turn a tick;
     no-op when aimed."""
     yaw, pitch = obs["face_yaw"], obs["face_pitch"]
-    turn = jnp.where(yaw < 0, TURN_LEFT, TURN_RIGHT)
-    tilt = jnp.where(pitch < 0, PITCH_UP, PITCH_DOWN)
+    turn = jnp.where(yaw < 0, _AIM["turn left"], _AIM["turn right"])
+    tilt = jnp.where(pitch < 0, _AIM["pitch up"], _AIM["pitch down"])
     choice = jnp.where(jnp.abs(yaw) >= jnp.abs(pitch), turn, tilt)
-    return jnp.where((yaw == 0) & (pitch == 0), TARGET_NO_OP, choice)
+    return jnp.where((yaw == 0) & (pitch == 0), _AIM["no-op"], choice)
 
 
 def oracle_movement() -> Action:
