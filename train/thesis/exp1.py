@@ -402,6 +402,14 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
                                result.trainer, result.seeds, result.params)
 
 
+def check_temperature(temperature: float | Mapping[str, float],
+                      what: str = "evaluation temperature") -> None:
+    """Refuse a softmax temperature (one, or one per node) that is not > 0, naming `what`."""
+    values = temperature.values() if isinstance(temperature, Mapping) else [temperature]
+    if not all(float(v) > 0 for v in values):
+        raise ExperimentError(f"{what} must be > 0, got {temperature!r}")
+
+
 def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str = "predict",
                       temperature: float | Mapping[str, float] | None = None) -> dict[str, Any]:
     """The tick parameters a trained tree is evaluated with (see `Budget.eval_mode`); `mode`
@@ -410,9 +418,7 @@ def evaluation_params(trainer: TreeTrainer, params: Mapping[str, Any], mode: str
     own."""
     per_node = temperature if isinstance(temperature, Mapping) else None
     t = PREDICT_TEMPERATURE if temperature is None or per_node is not None else float(temperature)
-    for value in (per_node or {"": t}).values():
-        if not float(value) > 0:
-            raise ExperimentError(f"evaluation temperature must be > 0, got {temperature!r}")
+    check_temperature(t if temperature is None else temperature)
     if mode == "greedy":
         return trainer.greedy_params(params)
     if mode not in EVAL_MODES:
@@ -574,7 +580,7 @@ __all__ = [
     "DQN_REPLAY_RATIO", "DQN_REWARD_SCALE", "DQN_SETTINGS", "EXP1", "EXP1_TEMPERATURE",
     "EXPERIMENTS", "FAST_DQN_REWARD_SCALE", "FIGHT_NODE", "KINDS", "PREDICT_TEMPERATURE",
     "THESIS_MEAN_REWARD", "Configuration", "ConfigurationResult", "configuration",
-    "as_seed_keys", "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed",
+    "as_seed_keys", "check_temperature", "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed",
     "evaluate_policies", "evaluate_policy", "evaluation_params", "experiment_configurations",
     "experiment_keys", "figure13", "learning_setup",
     "learning_tree", "load_policy", "manual_tree", "mission_curve", "ppo_algorithm",

@@ -59,6 +59,7 @@ from train.thesis.conclusions import conclusions_markdown, judge
 from train.thesis.exp1 import (
     PREDICT_TEMPERATURE,
     as_seed_keys,
+    check_temperature,
     dqn_algorithm,
     evaluation_params,
     experiment_keys,
@@ -418,6 +419,11 @@ def train_keys(seed: int = 0, seeds: int = 1) -> jax.Array:
     return split_keys(experiment_keys(seed, seeds), 2)[:, 0]
 
 
+def eval_key(seed: int = 0) -> jax.Array:
+    """The key of `run_experiment(seed=seed)`'s table missions (any number of seeds)."""
+    return split_keys(experiment_keys(seed, 1), 2)[0, 1]
+
+
 def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
              mode: str = "predict", seed: int = 0,
              temperature: Temperature = EVAL_TEMPERATURE) -> tuple[CompiledTree, Any]:
@@ -461,9 +467,10 @@ def choose_temperature(tree: CompiledTree, env: SimWorlds,
     `objective`. Returns it and one summary per candidate."""
     if objective not in OBJECTIVES:
         raise ExperimentError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
-    values = [v for t in candidates for v in (t.values() if isinstance(t, Mapping) else [t])]
-    if not candidates or any(not float(v) > 0 for v in values):
-        raise ExperimentError(f"temperatures must be > 0, got {tuple(candidates)!r}")
+    if not candidates:
+        raise ExperimentError("temperatures: no candidates")
+    for t in candidates:
+        check_temperature(t, f"temperatures {tuple(candidates)!r}: each")
     run = make_house_evaluator(tree, env, missions, int(max_steps))
     tried = []
     for t in candidates:
@@ -608,14 +615,12 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     budget = budget_of(budget)
     out = Path(out_dir)
     if temperature is not None:
-        given = temperature.values() if isinstance(temperature, Mapping) else [temperature]
-        if not all(float(v) > 0 for v in given):
-            raise ExperimentError(f"temperature must be > 0, got {temperature!r}")
+        check_temperature(temperature, "temperature")
     meta = {"experiment": "exp4", "scenario": "house_building", "budget": budget.__dict__,
             "seed": seed, "seeds": seeds, "eval_max_steps": max_steps, "command": command}
     if trained is not None and trained.seeds != seeds:
         raise ExperimentError(f"trained has {trained.seeds} seed(s), seeds={seeds}")
-    k_eval = split_keys(experiment_keys(seed, seeds), 2)[0, 1]
+    k_eval = eval_key(seed)
     k_validate = jax.random.fold_in(k_eval, 1)
     if trained is None:
         trained = train(budget, train_keys(seed, seeds), out / "logs", progress)
@@ -662,8 +667,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 __all__ = [
     "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "NODE_TEMPERATURES",
-    "OBJECTIVES", "Temperature", "best_temperature", "choose_temperature", "temperature_grid",
-    "temperature_text", "evaluate_each", "exp4_conclusions",
+    "OBJECTIVES", "Temperature", "best_temperature", "choose_temperature", "eval_key",
+    "temperature_grid", "temperature_text", "evaluate_each", "exp4_conclusions",
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
     "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",

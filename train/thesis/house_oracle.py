@@ -101,12 +101,10 @@ def measure_bound(out_dir: str | Path | None = None, house: str = "walls",
     """Oracle and Manual on the missions of `exp4.run_experiment(seed=seed)`'s table: each
     row's Table 8 figures, and the steps of both on the missions both finish (paired, so the
     ratio compares like with like). Written to `out_dir/table.json` when given."""
-    from train.nodes.seeds import split_keys
     from train.thesis import exp4
-    from train.thesis.exp1 import experiment_keys
 
     env = exp4.worlds(house)
-    key = split_keys(experiment_keys(seed, 1), 2)[0, 1]  # the table's evaluation key
+    key = exp4.eval_key(seed)
     evals = {name: exp4.evaluate(exp4.compile_house(tree, env), {}, env, missions, key,
                                  max_steps)
              for name, tree in (("Oracle", oracle_tree()), ("Manual", exp4.manual_tree()))}
