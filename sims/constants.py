@@ -95,7 +95,8 @@ ITEM_FALL_SPEED = (
 DOOR_HEIGHT = 2  # MC: a door fills two cells, placed as its lower cell with the one above free
 
 # --- house building (Experiment 4) ---
-FIND_RADIUS = 16  # choice: cells from the eye's cell the Find scan searches (the house world: 24)
+FIND_RADIUS = 35  # choice: cells from the eye's cell the Find scan searches; it spans the
+# house world (24 x 12 x 24) from any cell, so Find never misses a log the world still has
 DROP_NEAR = 8.0  # choice: blocks from the eye within which a dropped item "lies near"
 AT_TARGET = 0.5  # thesis: "At the target, meaning within 0.5 distance units" (horizontal, feet)
 LAYOUT_SEED = 0  # choice: `layout_seed` of the thesis's fixed world (its own seed is not given)

@@ -140,9 +140,11 @@ def terrain_with_trees(
     return grid.astype(jnp.int8)
 
 
-def ring_walk(x0: int, z0: int, size: int) -> list[tuple[int, int]]:
+def ring_walk(x0: int, z0: int, size: int, start: tuple[int, int] | None = None
+              ) -> list[tuple[int, int]]:
     """The (x, z) cells on the rim of the square [x0, x0+size) x [z0, z0+size), in the order
-    of a walk around it: along the -z side, then +x, +z and -x; each next to the one before."""
+    of a walk around it: along the -z side, then +x, +z and -x; each next to the one before.
+    The walk begins at rim cell `start` (default its corner (x0, z0))."""
     if size == 1:
         return [(x0, z0)]
     last = size - 1
@@ -150,7 +152,14 @@ def ring_walk(x0: int, z0: int, size: int) -> list[tuple[int, int]]:
     right = [(x0 + last, z0 + i) for i in range(last)]
     back = [(x0 + last - i, z0 + last) for i in range(last)]
     left = [(x0, z0 + last - i) for i in range(last)]
-    return front + right + back + left
+    walk = front + right + back + left
+    if start is None:
+        return walk
+    if start not in walk:
+        raise ValueError(f"ring_walk: start {start} is not on the rim of the {size}x{size} "
+                         f"square at ({x0}, {z0})")
+    i = walk.index(start)
+    return walk[i:] + walk[:i]
 
 
 def house_blueprint(
@@ -160,7 +169,9 @@ def house_blueprint(
     door in the middle of the -z wall (one entry, its lower cell; the cell above is the door's),
     then a roof laid from the rim inward, so every block touches one placed before it (or the
     ground). Each layer and each roof ring goes around the house (`ring_walk`), so the next
-    block is beside the last and a builder never has to cross the house to reach it."""
+    block is beside the last and a builder never has to cross the house to reach it. The roof's
+    rim ends above the door and each inner ring begins behind it: the inner blocks are placed
+    from inside, and the builder walks in straight through the door from where the rim ended."""
     out = []
     door = (x0 + size // 2, y0, z0)
     door_top = (door[0], y0 + 1, z0)
@@ -173,6 +184,10 @@ def house_blueprint(
     if roof:
         top = y0 + wall_height
         for depth in range((size + 1) // 2):
-            for x, z in ring_walk(x0 + depth, z0 + depth, size - 2 * depth):
+            side = size - 2 * depth
+            # the rim starts just past the door's column (so it ends above the door), an inner
+            # ring at the door's column (behind the door)
+            start = (door[0] + (depth == 0), z0 + depth) if side > 1 else None
+            for x, z in ring_walk(x0 + depth, z0 + depth, side, start):
                 out.append((x, top, z, int(B.PLANKS)))
     return tuple(out)

@@ -199,6 +199,17 @@ def test_the_walls_only_and_the_roofed_house_are_legal():
     assert bool(obs["house_built"]) and int(obs["blocks_left"]) == 0
 
 
+def test_find_radius_spans_the_house_world_from_any_cell():
+    """A log in one corner of the house world is found from the opposite corner, so Find never
+    misses a log the world still has."""
+    params, static = scenario("house_building")
+    X, Y, Z = static.grid_shape
+    grid = jnp.zeros(static.grid_shape, jnp.int8).at[X - 1, Y - 1, Z - 1].set(B.LOG)
+    near = house.nearest_block(grid, jnp.asarray([0.5, 0.5, 0.5]), int(B.LOG))
+    assert bool(near.found)
+    np.testing.assert_array_equal(np.asarray(near.cell), (X - 1, Y - 1, Z - 1))
+
+
 def test_nearest_block_scan_finds_the_nearest_log_and_none_beyond_the_radius():
     logs = [(3, GROUND, 3, B.LOG), (12, GROUND + 2, 18, B.LOG), (20, GROUND, 12, B.LOG)]
     w, params = _world(blocks=logs)

@@ -105,6 +105,26 @@ def test_ring_walk_goes_around_the_rim_one_neighbour_at_a_time(size):
         assert abs(x - u) + abs(z - w) == (0 if size == 1 else 1)  # a closed walk
 
 
+def test_ring_walk_starts_where_asked_and_refuses_a_cell_off_the_rim():
+    walk = ring_walk(3, 7, 4)
+    assert ring_walk(3, 7, 4, start=walk[5]) == walk[5:] + walk[:5]
+    assert ring_walk(3, 7, 4, start=(3, 7)) == walk
+    with pytest.raises(ValueError, match=r"start \(4, 8\) is not on the rim"):
+        ring_walk(3, 7, 4, start=(4, 8))
+
+
+def test_roof_rim_ends_above_the_door_and_the_inner_roof_starts_behind_it():
+    """The builder ends the rim in front of the door and walks straight in for the first inner
+    block (placed from inside, under it)."""
+    blueprint = house_blueprint(10, 4, 10)
+    (door,) = [c for c in blueprint if c[3] == const.Block.DOOR]
+    roof = [c for c in blueprint if c[1] == 6]
+    rim, inner = roof[:16], roof[16:]
+    assert rim[-1][:3] == (door[0], 6, door[2])
+    assert inner[0][:3] == (door[0], 6, door[2] + 1)
+    assert inner[-1][:3] == (12, 6, 12)  # the centre last, once it has neighbours
+
+
 def test_each_wall_layer_and_roof_ring_is_built_around_the_house():
     """Consecutive blocks of a layer (the door's upper half skipped) and of a roof ring are
     neighbours, so the builder never crosses the house for the next one."""
