@@ -32,6 +32,7 @@ from train.thesis.rewards import (
     shaped_targeting_reward,
     targeting_reward,
 )
+from train.thesis.spaces import MOVEMENT_NEAR, MOVEMENT_RISE, movement_observation
 
 
 @pytest.fixture(scope="module")
@@ -169,6 +170,22 @@ def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(env
 
 def _trace():
     return NodeTrace(jnp.asarray(True), jnp.asarray(1), jnp.asarray(0), None)
+
+
+def test_movement_observation_adds_the_near_distance_and_rise_to_section_72(env):
+    obs = _obs(env, agent_position=[10.5, 4.0, 4.5])
+    features = {f.name: f for f in movement_observation()}
+    assert list(features)[:3] == ["goal distance", "goal yaw", "surroundings"]  # Section 7.2's
+
+    def value(name, goal):
+        return np.asarray(features[name].fn(obs, {GOAL: jnp.asarray(goal)}))
+
+    np.testing.assert_allclose(value("goal xz distance", [11.5, 5.25, 5.5, 0.0]), [2 ** 0.5],
+                               rtol=1e-6)
+    np.testing.assert_allclose(value("goal rise", [11.5, 5.25, 5.5, 0.0]), [1.25])
+    assert value("goal xz distance", [30.5, 4.0, 4.5, 0.0]) == MOVEMENT_NEAR  # clipped
+    assert value("goal rise", [10.5, -6.0, 4.5, 0.0]) == -MOVEMENT_RISE
+    np.testing.assert_allclose(value("goal distance", [30.5, 4.0, 4.5, 0.0]), [20.0])
 
 
 def test_movement_reward_is_table7(env):
@@ -362,6 +379,52 @@ def test_rows_over_seeds_give_per_seed_figures_intervals_and_the_conclusions(tmp
     text = (tmp_path / "table.md").read_text()
     assert "**Over seeds**" in text and "| Learned | walls | 2 |" in text and "holds" in text
     assert "| Learned | walls | 6 | 0.83 |" in text  # every seed's missions
+
+
+@pytest.mark.parametrize("learned", [False, True])
+def test_phase_tally_names_the_phase_each_tick_is_in(env, learned):
+    from types import SimpleNamespace
+
+    tree = exp4.compile_house(exp4.learned_tree() if learned else exp4.manual_tree(), env)
+    names = [n.name for n in tree.nodes]
+    mover = exp4.MOVEMENT if learned else "move to goal"
+    to_place = "move to stand" if learned else "move to p"
+    aim = exp4.TARGETING if learned else "look down"
+    tally = exp4.phase_tally(tree)
+
+    def phases(*ticked):
+        flags = np.zeros(len(names), bool)
+        for name in ticked:
+            flags[[i for i, n in enumerate(names) if n == name][-1]] = True  # the last copy
+        out = SimpleNamespace(trace=SimpleNamespace(ticked=jnp.asarray(flags)))
+        return np.asarray(tally(out, None)).tolist()
+
+    assert phases(mover, "move to known log") == [1, 0, 0, 0]
+    assert phases(mover, to_place) == [0, 1, 0, 0]
+    assert phases(aim) == [0, 0, 1, 0]
+    assert phases("mine block") == [0, 0, 0, 1]  # the Build sub-tree's Gather, not the first
+    assert phases("craft planks") == [0, 0, 0, 0]
+
+
+def test_phase_ticks_average_finished_missions_and_refuse_a_tree_without_the_phases(env):
+    tallies = np.asarray([[10, 20, 30, 40], [0, 0, 0, 0], [30, 40, 50, 60]])
+    ev = exp4.HouseEval(np.asarray([True, False, True]), np.asarray([200, 900, 300]),
+                        np.asarray([31, 2, 31]), np.zeros(3, bool), tallies)
+    none = exp4.HouseEval(*ev[:4], tallies=np.zeros((3, 4), int))._replace(
+        finished=np.zeros(3, bool))
+    got = exp4.phase_ticks([ev, none])
+    assert {p: got[p] for p in exp4.PHASES} == dict(zip(exp4.PHASES, [20.0, 30.0, 40.0, 50.0],
+                                                        strict=True))
+    assert got["per_seed"][1] is None
+    assert exp4.phase_ticks([_eval([1], [10], [31])]) is None
+    row = exp4.house_row("Learned", "walls", [ev])
+    assert row["phase_ticks"]["aim"] == 40.0
+    assert "| Learned | walls | 20 | 30 | 40 | 50 | 110 | 250 |" in exp4.phases_markdown([row])
+    from jaxbt import Action, Sequence, act
+
+    bare = exp4.compile_house(Sequence([Action("wait", lambda o, b: act(1))]), env)
+    with pytest.raises(ExperimentError, match="no node named any of"):
+        exp4.phase_tally(bare)
 
 
 def test_cli_passes_seeds_to_exp4_and_resume_keeps_a_finished_folder(tmp_path, monkeypatch,

@@ -9,7 +9,8 @@ once, inside one tree.
 - `learning_setup(budget)`: both nodes trained in the same rollout, each with its own DQN
   (MLP 128-64-32), replay and optimiser (`train.nodes.trainer`);
 - `evaluate(tree, params, worlds, n, key)`: missions finished, steps, blocks placed, deaths;
-  `evaluate_each` the same missions for each seed's parameters;
+  `evaluate_each` the same missions for each seed's parameters; `phase_tally` counts where the
+  ticks go (moving for logs, moving to the place, aiming, mining);
 - `run_experiment(out, seeds=N)`: trains the learned tree (on walls and roof; N seeds together,
   `train.nodes.seeds`), evaluates Manual once and each Learned seed on the same missions of the
   walls-only and the full house (Learned at the temperature `choose_temperature` picks on
@@ -243,6 +244,54 @@ Tally = Callable[[Any, Any], jax.Array]
 live ticks by the evaluator (e.g. which child a learning control node chose)."""
 
 
+PHASES = ("move for logs", "move to place", "aim", "mine")
+"""`phase_tally`'s phases of a house mission; the ticks in none craft, select or place."""
+
+
+def phase_tally(tree: CompiledTree) -> Tally:
+    """A tally of which phase (`PHASES`, one-hot) a Manual or Learned tree's tick is in: its
+    motor layer moving toward a gather goal or toward the place (the stand point; Manual's p),
+    aiming (*Targeting; Manual's jump and look down), mining: where a mission's steps go."""
+    names = [n.name for n in tree.nodes]
+    learned = MOVEMENT in names
+    groups = {"mover": (MOVEMENT,) if learned else ("move to goal",),
+              "to place": ("move to stand",) if learned else ("move to p", "move slowly to p"),
+              "aim": (TARGETING,) if learned else ("jump", "look down"),
+              "mine": ("mine block",)}
+    index = {}
+    for group, wanted in groups.items():
+        index[group] = jnp.asarray([i for i, n in enumerate(names) if n in wanted], jnp.int32)
+        if index[group].size == 0:
+            raise ExperimentError(f"phase_tally: the tree {tree.root.name!r} has no node named "
+                                  f"any of {wanted} (a Manual or Learned house tree is needed)")
+
+    def tally(out, obs):
+        del obs
+        ticked = out.trace.ticked
+        moving = jnp.any(ticked[index["mover"]])
+        to_place = jnp.any(ticked[index["to place"]])
+        return jnp.stack([moving & ~to_place, moving & to_place,
+                          jnp.any(ticked[index["aim"]]) & ~moving,
+                          jnp.any(ticked[index["mine"]])]).astype(jnp.int32)
+    return tally
+
+
+def phase_ticks(evals: SequenceT[HouseEval]) -> dict[str, Any] | None:
+    """Mean ticks per finished mission in each of `PHASES` (the evaluations' tallies made by
+    `phase_tally`), over every seed's finished missions and per seed; None without tallies."""
+    if not evals or any(e.tallies is None for e in evals):
+        return None
+
+    def means(tallies, finished):
+        if not finished.any():
+            return None
+        return {p: round(float(v), 1) for p, v in zip(PHASES, tallies[finished].mean(0),
+                                                      strict=True)}
+    pooled = pool(evals)
+    return {**(means(pooled.tallies, pooled.finished) or dict.fromkeys(PHASES)),
+            "per_seed": [means(e.tallies, e.finished) for e in evals]}
+
+
 def make_house_evaluator(tree: CompiledTree, env: SimWorlds, n: int, max_steps: int,
                          tally: Tally | None = None):
     """A jitted `evaluate(params, key) -> (built, steps, placed, died[, tallies])` over n
@@ -324,7 +373,8 @@ def house_row(configuration: str, house: str, evals: SequenceT[HouseEval]) -> di
     """table.json's row of one configuration and house over its seeds' missions (pooled,
     seed-major): Table 8's figures, then per seed and with intervals (`stats.row_statistics`:
     "finished", "steps" per mission, a mission not finished counting the limit, and
-    "blocks_placed"), and each seed's mean steps of its finished missions."""
+    "blocks_placed"), each seed's mean steps of its finished missions, and where the finished
+    missions' ticks went (`phase_ticks`) when the evaluations carry `phase_tally`'s tallies."""
     pooled = pool(evals)
     row = {"configuration": configuration, "house": house, **pooled.summary(),
            "missions": len(evals[0].finished)}
@@ -334,6 +384,9 @@ def house_row(configuration: str, house: str, evals: SequenceT[HouseEval]) -> di
     row["per_seed"]["finished_steps"] = [
         round(float(np.mean(e.steps[e.finished])), 1) if e.finished.any() else None
         for e in evals]
+    phases = phase_ticks(evals)
+    if phases is not None:
+        row["phase_ticks"] = phases
     return row
 
 
@@ -553,13 +606,32 @@ def seeds_markdown(rows: SequenceT[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def phases_markdown(rows: SequenceT[Mapping[str, Any]]) -> str:
+    """Per row with `phase_ticks`: the mean ticks of a finished mission in each phase and the
+    rest (crafting, selecting, placing)."""
+    rows = [r for r in rows if r.get("phase_ticks") and r["steps"]["mean"] is not None]
+    if not rows:
+        return ""
+    lines = ["", "**Ticks of a finished mission by phase** (mean)", "",
+             "| Configuration | House | " + " | ".join(PHASES) + " | rest | all |",
+             "|" + "---|" * (len(PHASES) + 4)]
+    for r in rows:
+        ph = r["phase_ticks"]
+        rest = r["steps"]["mean"] - sum(ph[p] for p in PHASES)
+        lines.append(f"| {r['configuration']} | {r['house']} | "
+                     + " | ".join(f"{ph[p]:.0f}" for p in PHASES)
+                     + f" | {rest:.0f} | {r['steps']['mean']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
 def write_results(out: Path, rows: list[dict[str, Any]], meta: Mapping[str, Any],
                   curves: Mapping[str, Any] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     conclusions = exp4_conclusions(rows)
     note = f"Made by `{meta['command']}`.\n\n" if meta.get("command") else ""
     (out / "table.md").write_text(note + "**Experiment 4 (Table 8)**\n\n" + table_markdown(rows)
-                                  + seeds_markdown(rows) + conclusions_markdown(conclusions))
+                                  + seeds_markdown(rows) + phases_markdown(rows)
+                                  + conclusions_markdown(conclusions))
     (out / "table.json").write_text(json.dumps({"meta": dict(meta), "rows": rows,
                                                 "conclusions": conclusions}, indent=1))
     if curves:
@@ -655,8 +727,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
                 tree, _ = tree_for(name, trained, env, budget.eval_mode)
                 tick = [learned_params(trained, i, budget.eval_mode, temperature)
                         for i in range(trained.seeds)]
-            rows.append(house_row(name, house,
-                                  evaluate_each(tree, tick, env, missions, k_eval, max_steps)))
+            rows.append(house_row(name, house, evaluate_each(
+                tree, tick, env, missions, k_eval, max_steps, phase_tally(tree))))
             write_results(out, rows, meta, trained.curves)
             r = rows[-1]
             print(f"{name:>8} {house:>5}: finished {r['finished']:.2f} (per seed "
@@ -667,7 +739,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 __all__ = [
     "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "NODE_TEMPERATURES",
-    "OBJECTIVES", "Temperature", "best_temperature", "choose_temperature", "eval_key",
+    "OBJECTIVES", "PHASES", "Temperature", "phase_tally", "phase_ticks", "phases_markdown",
+    "best_temperature", "choose_temperature", "eval_key",
     "temperature_grid", "temperature_text", "evaluate_each", "exp4_conclusions",
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
