@@ -32,7 +32,6 @@ from train.thesis.rewards import (
     shaped_targeting_reward,
     targeting_reward,
 )
-from train.thesis.spaces import MOVEMENT_NEAR, MOVEMENT_RISE, movement_observation
 
 
 @pytest.fixture(scope="module")
@@ -170,22 +169,6 @@ def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(env
 
 def _trace():
     return NodeTrace(jnp.asarray(True), jnp.asarray(1), jnp.asarray(0), None)
-
-
-def test_movement_observation_adds_the_near_distance_and_rise_to_section_72(env):
-    obs = _obs(env, agent_position=[10.5, 4.0, 4.5])
-    features = {f.name: f for f in movement_observation()}
-    assert list(features)[:3] == ["goal distance", "goal yaw", "surroundings"]  # Section 7.2's
-
-    def value(name, goal):
-        return np.asarray(features[name].fn(obs, {GOAL: jnp.asarray(goal)}))
-
-    np.testing.assert_allclose(value("goal xz distance", [11.5, 5.25, 5.5, 0.0]), [2 ** 0.5],
-                               rtol=1e-6)
-    np.testing.assert_allclose(value("goal rise", [11.5, 5.25, 5.5, 0.0]), [1.25])
-    assert value("goal xz distance", [30.5, 4.0, 4.5, 0.0]) == MOVEMENT_NEAR  # clipped
-    assert value("goal rise", [10.5, -6.0, 4.5, 0.0]) == -MOVEMENT_RISE
-    np.testing.assert_allclose(value("goal distance", [30.5, 4.0, 4.5, 0.0]), [20.0])
 
 
 def test_movement_reward_is_table7(env):

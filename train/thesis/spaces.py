@@ -10,7 +10,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium.spaces as spaces
-import jax
 import jax.numpy as jnp
 
 from jaxbt import RUNNING, Action, Condition, Feature, act
@@ -100,14 +99,6 @@ def actions(name: str) -> tuple[Any, ...]:
 MOVEMENT_RANGE = 50.0
 """Movement's distance to its goal is clipped to [0, MOVEMENT_RANGE] (Section 7.2)."""
 
-MOVEMENT_NEAR = 5.0
-"""Movement's horizontal distance to its goal is clipped to [0, MOVEMENT_NEAR]: the last
-blocks of an approach (a hand-over within `house_leaves.HANDOVER`, a pick-up within
-`constants.PICKUP_REACH_XZ`) at a resolution the [0, 50] distance scales away."""
-
-MOVEMENT_RISE = 3.0
-"""The goal's height above the feet is clipped to [-MOVEMENT_RISE, MOVEMENT_RISE]."""
-
 TARGETING_DISTANCE = 5.0
 """Targeting's distance to the face is clipped to [0, TARGETING_DISTANCE] (Section 7.2)."""
 
@@ -132,27 +123,14 @@ def surroundings_feature() -> Feature:
     return Feature("surroundings", fn, spaces.Box(0.0, 1.0, shape=(36,)))
 
 
-def goal_offset(obs, bb) -> jax.Array:
-    """The `goal` entry's point less the feet, (3,)."""
-    return jnp.asarray(bb[GOAL][:3], jnp.float32) - obs["agent_position"]
-
-
 def movement_observation() -> tuple[Feature, ...]:
-    """*Movement: distance [0, 50] and yaw [-180, 180] to the `goal` entry, the surroundings;
-    beyond Section 7.2, the horizontal distance [0, 5] and the rise [-3, 3] to it (what the
-    hand-over and the pick-up test, and whether a jump is needed)."""
+    """*Movement: distance [0, 50] and yaw [-180, 180] to the `goal` entry, the surroundings."""
     def towards_goal(obs, bb):
         return towards(obs, bb[GOAL][:3])
 
-    def xz(obs, bb):
-        d = goal_offset(obs, bb)
-        return jnp.sqrt(d[0] * d[0] + d[2] * d[2])
-
     return (_box("goal distance", lambda o, b: goal_distance(o, b[GOAL]), 0.0, MOVEMENT_RANGE),
             _box("goal yaw", lambda o, b: towards_goal(o, b)[1], -180.0, 180.0),
-            surroundings_feature(),
-            _box("goal xz distance", xz, 0.0, MOVEMENT_NEAR),
-            _box("goal rise", lambda o, b: goal_offset(o, b)[1], -MOVEMENT_RISE, MOVEMENT_RISE))
+            surroundings_feature())
 
 
 def targeting_observation() -> tuple[Feature, ...]:
@@ -188,8 +166,7 @@ def house_actions(targeting: bool) -> tuple[Action, ...]:
 
 
 __all__ = [
-    "MOVEMENT_NEAR", "MOVEMENT_RANGE", "MOVEMENT_RISE", "MOVEMENT_TURN", "goal_offset",
-    "TARGETING_DISTANCE", "TARGETING_TURN",
+    "MOVEMENT_RANGE", "MOVEMENT_TURN", "TARGETING_DISTANCE", "TARGETING_TURN",
     "house_actions", "movement_observation", "surroundings_feature", "targeting_observation",
     "ACTION_SET_NAMES", "MAX_DISTANCE", "OBSERVATION_NAMES", "actions", "distance_feature",
     "enemy_type_feature", "observation",
