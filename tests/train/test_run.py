@@ -283,3 +283,33 @@ def test_non_finite_parameter_is_named(tmp_path):
         )
     info = ck.read_checkpoint_info(checkpoint_path(tmp_path))
     assert info["step"] == 2 and info["meta"]["algorithm"] == "fake"
+
+
+
+def test_progress_bar_counts_updates_and_picks_a_bar_the_kernel_can_draw(monkeypatch):
+    import importlib.util
+
+    import tqdm.auto
+    import tqdm.std
+
+    from train.io import metrics
+
+    real_find_spec = importlib.util.find_spec
+
+    def kernel(widgets: bool) -> None:
+        monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: (
+            (real_find_spec("json") if widgets else None) if name == "ipywidgets"
+            else real_find_spec(name, *a)))
+
+    kernel(widgets=False)  # tqdm.auto would warn "IProgress not found" in such a notebook
+    assert metrics._tqdm_class(disable=False) is tqdm.std.tqdm
+    kernel(widgets=True)
+    assert metrics._tqdm_class(disable=False) is tqdm.auto.tqdm
+    assert metrics._tqdm_class(disable=True) is tqdm.std.tqdm
+    kernel(widgets=False)
+    sink = metrics.ProgressSink(total=5, disable=False)
+    sink.write([{"train/episode_return": 3.0, "train/loss": 0.5},
+                {"train/episode_return": float("nan"), "train/loss": 0.25}])
+    assert sink.bar.n == 2 and sink.last_return == 3.0
+    assert "return=3.0" in sink.bar.postfix and "loss=0.25" in sink.bar.postfix
+    sink.bar.close()

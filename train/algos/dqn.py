@@ -19,6 +19,7 @@ import optax
 from train.algos import losses, networks
 from train.algos.buffers import ReplayBuffer, add_valid, buffer_add, buffer_init, buffer_sample
 from train.algos.learner import Batch, LearnerState, check_config
+from train.algos.returns import n_step_transitions
 from train.algos.trainer import make_train
 from train.core import ActionSpec, Transition, example_transition
 
@@ -51,6 +52,7 @@ class DQNConfig:
     flat_optimizer: bool = False  # one raveled vector: faster for 64-64, slower for 256-256
     adam_eps: float = 1e-8
     huber_delta: float | None = 1.0  # None: squared error (0.5 * td^2)
+    n_step: int = 1  # multi-step targets over up to n consecutive steps of a rollout chunk
     widths: tuple[int, ...] = (64, 64)
     activation: str = "relu"
     updates_per_call: int = 100
@@ -61,6 +63,8 @@ class DQNConfig:
         check_config(self, ("total_timesteps", "num_envs", "buffer_size", "batch_size",
                             "train_freq", "gradient_steps", "target_update_interval",
                             "updates_per_call"), "num_envs * train_freq")
+        if self.n_step < 1:
+            raise ValueError(f"DQNConfig.n_step must be >= 1, got {self.n_step}")
         if self.learning_starts < 0:
             raise ValueError(f"DQNConfig.learning_starts must be >= 0, got {self.learning_starts}")
         if not 0.0 < self.tau <= 1.0:
@@ -294,7 +298,8 @@ class DQN:
                  reward_scale: float = 1.0, discounted: bool = False) -> None:
         self.config, self.spec, self.obs_size = config, spec, int(obs_size)
         self.reward_scale = float(reward_scale)
-        self.discounted = bool(discounted)
+        # n-step transitions carry their own discount, as options do
+        self.discounted = bool(discounted) or config.n_step > 1
         self.network = make_network(config, spec)
         self.tx = make_optimizer(config)
 
@@ -336,7 +341,10 @@ class DQN:
                env_steps_before: jax.Array, env_steps: jax.Array
                ) -> tuple[LearnerState, dict[str, jax.Array]]:
         cfg = self.config
-        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch.transition)
+        transition = batch.transition
+        if cfg.n_step > 1:
+            transition = n_step_transitions(transition, batch.valid, cfg.gamma, cfg.n_step)
+        flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), transition)
         flat = flat.replace(next_mask=networks.allow_all_if_empty(flat.next_mask,
                                                                   self.spec.nvec))
         if batch.valid is None:

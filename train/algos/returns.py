@@ -1,9 +1,11 @@
-"""Truncation-aware generalised advantage estimation over time-major rollouts."""
+"""Returns over time-major rollouts: truncation-aware GAE (PPO) and n-step transitions (DQN)."""
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+
+from train.core import Transition
 
 
 def gae(
@@ -36,3 +38,46 @@ def gae(
         backward, jnp.zeros_like(values[0]), (deltas, not_done), reverse=True
     )
     return adv, adv + values
+
+
+def n_step_transitions(tr: Transition, valid: jax.Array | None, gamma: float, n: int
+                       ) -> Transition:
+    """Time-major (T, ...) one-step transitions folded into n-step ones (Rainbow's multi-step
+    targets): transition t takes the rewards of up to n consecutive steps, discounted, and
+    bootstraps from the last one's next observation with the product of their discounts.
+
+    A step is folded in only while the episode goes on (no step before it terminated or was
+    truncated) and it is `valid` (None: every step); the rollout chunk's end cuts the lookahead,
+    so its last steps keep fewer. The result carries `discount` (gamma^k, or the product of the
+    transitions' own discounts where they have one, as options do).
+    """
+    if n < 1:
+        raise ValueError(f"n-step returns need n >= 1, got {n}")
+    t_len = tr.reward.shape[0]
+    disc = (jnp.full(tr.reward.shape, gamma, jnp.float32) if tr.discount is None
+            else tr.discount.astype(jnp.float32))
+    ok = jnp.ones(tr.reward.shape, bool) if valid is None else valid.astype(bool)
+    done = tr.terminated | tr.truncated
+    reward, discount = tr.reward.astype(jnp.float32), disc
+    last = (tr.terminated, tr.truncated, tr.next_obs, tr.next_mask)
+    alive = ~done
+
+    def ahead(x: jax.Array, j: int, fill: jax.Array | bool) -> jax.Array:
+        """x shifted j steps back in time: row t holds x[t + j], `fill` past the end."""
+        pad = jnp.full((j,) + x.shape[1:], fill, x.dtype)
+        return jnp.concatenate([x[j:], pad], axis=0)
+
+    for j in range(1, min(n, t_len)):
+        take = alive & ahead(ok, j, False)
+        reward = reward + jnp.where(take, discount * ahead(tr.reward, j, 0), 0.0)
+        discount = jnp.where(take, discount * ahead(disc, j, 1), discount)
+
+        def pick(new: jax.Array, old: jax.Array, take=take) -> jax.Array:
+            return jnp.where(take.reshape(take.shape + (1,) * (old.ndim - take.ndim)), new, old)
+
+        last = tuple(pick(ahead(x, j, 0), x_old) for x, x_old in
+                     zip((tr.terminated, tr.truncated, tr.next_obs, tr.next_mask), last))
+        alive = take & ~ahead(done, j, True)
+    terminated, truncated, next_obs, next_mask = last
+    return tr.replace(reward=reward, terminated=terminated, truncated=truncated,
+                      next_obs=next_obs, next_mask=next_mask, discount=discount)

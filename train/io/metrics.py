@@ -239,15 +239,25 @@ class TensorBoardSink:
         self.writer.close()
 
 
+def _tqdm_class(disable: bool) -> type:
+    """tqdm's notebook bar where ipywidgets can draw it, else the text bar (tqdm.auto without
+    ipywidgets falls back to text too, but warns in every notebook cell that trains)."""
+    import importlib.util
+
+    if not disable and importlib.util.find_spec("ipywidgets") is not None:
+        from tqdm.auto import tqdm
+    else:
+        from tqdm.std import tqdm
+    return tqdm
+
+
 class ProgressSink:
     """A tqdm bar over updates whose postfix shows the last mean episode return and the losses."""
 
     def __init__(
         self, total: int, initial: int = 0, disable: bool = False, desc: str | None = None
     ):
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(
+        self.bar = _tqdm_class(disable)(
             total=total,
             initial=initial,
             unit="update",

@@ -85,6 +85,10 @@ class NodeLearner:
         if self.credit == "option" and not isinstance(self.algorithm, dqn.DQNConfig):
             raise NodeLearnerError("NodeLearner.credit='option' is semi-MDP Q-learning: it needs "
                                    "a DQNConfig")
+        if self.credit == "option" and self.algorithm.n_step > 1:
+            raise NodeLearnerError("NodeLearner.credit='option' emits one transition per option, "
+                                   "not per tick: it takes DQNConfig.n_step=1, got "
+                                   f"{self.algorithm.n_step}")
         if not (isinstance(self.reward_scale, (int, float)) and self.reward_scale > 0):
             raise NodeLearnerError(
                 f"NodeLearner.reward_scale must be a number > 0, got {self.reward_scale!r}")
