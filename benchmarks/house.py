@@ -111,7 +111,7 @@ def world_rate(env: Any, tree: Any, params: Any, n: int, steps: int, repeats: in
 
 
 def train_rate(worlds: int, calls: int) -> tuple[dict[str, float], dict[str, Any]]:
-    """Training ticks/s of `exp4.learning_setup` at `worlds` worlds (the quick budget's
+    """Training ticks/s of `exp4.learning_setup` at `worlds` worlds (the house's quick budget's
     schedule otherwise), over `calls` jitted update calls after a warm-up call."""
     import jax
 
@@ -119,7 +119,7 @@ def train_rate(worlds: int, calls: int) -> tuple[dict[str, float], dict[str, Any
     from train.thesis import exp4
     from train.thesis.budgets import replace_budget
 
-    budget = replace_budget("quick", num_worlds=worlds, pool_size=min(worlds, 128))
+    budget = replace_budget(exp4.house_budget("quick"), num_worlds=worlds, pool_size=worlds)
     trainer = make_tree_trainer(exp4.learning_setup(budget))
     start = time.perf_counter()
     state = jax.jit(trainer.init)(jax.random.key(0))
@@ -151,7 +151,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="world-steps per timed call")
     parser.add_argument("--repeats", type=int, default=None, help="timed calls per figure")
     parser.add_argument("--train-worlds", type=int, default=None,
-                        help="worlds of the training run (default: the quick budget's 128)")
+                        help="worlds of the training run (default: the house's, "
+                        "exp4.TRAIN_WORLDS)")
     parser.add_argument("--train-calls", type=int, default=None, help="timed update calls")
     parser.add_argument("--profile", action="store_true",
                         help="split the Manual tree's step even when it meets the target")
@@ -159,7 +160,6 @@ def main() -> None:
     args = parser.parse_args()
     steps = args.steps or (10 if args.quick else 20)
     repeats = args.repeats or (3 if args.quick else 5)
-    train_worlds = args.train_worlds or 128
     train_calls = args.train_calls or (3 if args.quick else 5)
 
     import jax
@@ -168,6 +168,7 @@ def main() -> None:
     from train.thesis import exp4
     from train.thesis.budgets import replace_budget
 
+    train_worlds = args.train_worlds or exp4.TRAIN_WORLDS
     n = args.batch
     load0 = _load()
     env = exp4.worlds("roof")
@@ -221,7 +222,7 @@ def markdown(result: dict, world: dict, parts: dict, train: dict, meta: dict) ->
                   f"| step alone (fixed command) | {parts['step']['median']:,.0f} |",
                   f"| step + house observe | {parts['observe']['median']:,.0f} |",
                   f"| step + house observe + Manual tick | {m:,.0f} |"]
-    lines += ["", f"Training (`exp4.learning_setup`, the quick budget's schedule at "
+    lines += ["", f"Training (`exp4.learning_setup`, the house's quick budget at "
               f"{meta['worlds']} worlds: {meta['ticks_per_call']:,} ticks per call, "
               f"{meta['gradient_steps_per_update']} gradient steps of {meta['batch_size']} per "
               f"update and node, median and min-max of {meta['calls']} calls after a warm-up, "

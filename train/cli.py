@@ -24,8 +24,10 @@ from typing import Any
 DEMO_CONFIGS = ("DQN 5 obs", "Manual", "Random")
 
 
-def _budget(args: argparse.Namespace, default: str) -> Any:
-    from train.thesis.budgets import replace_budget
+def _budget(args: argparse.Namespace, default: str, named: Any = None) -> Any:
+    """The budget the options name, with --steps/--worlds/... applied; `named(name)` gives an
+    experiment's own version of a named budget (default: the shared presets)."""
+    from train.thesis.budgets import budget_of, replace_budget
 
     name = "quick" if getattr(args, "quick", False) else (args.budget or default)
     changes = {}
@@ -38,7 +40,7 @@ def _budget(args: argparse.Namespace, default: str) -> Any:
         changes["eval_episodes"] = args.episodes
     if getattr(args, "eval_mode", None) is not None:
         changes["eval_mode"] = args.eval_mode
-    return replace_budget(name, **changes)
+    return replace_budget((named or budget_of)(name), **changes)
 
 
 def _overrides(args: argparse.Namespace) -> dict | None:
@@ -255,7 +257,7 @@ def cmd_experiment4(args: argparse.Namespace, argv: Sequence[str] | None) -> int
 
     if args.only or args.checkpoint:
         raise CommandError("exp4 takes no --only or --checkpoint")
-    budget = _budget(args, "full")
+    budget = _budget(args, "full", exp4.house_budget)
     name = "quick" if args.quick else (args.budget or "full")
     out = _output_folder(args.out if args.out else Path("results") / "exp4")
     done = out / "table.json"

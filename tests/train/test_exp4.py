@@ -355,6 +355,9 @@ def test_rows_over_seeds_give_per_seed_figures_intervals_and_the_conclusions(tmp
     assert walls["interval"]["steps"]["mean"] == pytest.approx(np.mean([1700 / 3, 410]),
                                                                abs=1e-3)
     assert rows[2]["per_seed"]["finished_steps"] == [None]
+    done = walls["interval"]["finished_steps"]  # the mean of the seeds' finished-step means
+    assert done["mean"] == pytest.approx(405.0) and 300 <= done["low"] <= done["high"] <= 500
+    assert "finished_steps" not in rows[2]["interval"]  # Manual finished no roof mission
     exp4.write_results(tmp_path, rows, {"command": "jaxbt experiment exp4 --seeds 2"})
     table = json.loads((tmp_path / "table.json").read_text())
     verdicts = [c["verdict"] for c in table["conclusions"]]
@@ -362,6 +365,7 @@ def test_rows_over_seeds_give_per_seed_figures_intervals_and_the_conclusions(tmp
     text = (tmp_path / "table.md").read_text()
     assert "**Over seeds**" in text and "| Learned | walls | 2 |" in text and "holds" in text
     assert "| Learned | walls | 6 | 0.83 |" in text  # every seed's missions
+    assert "| 405 [" in text and "| 0.00 [0.00, 0.00] | 900 [900, 900] | - |" in text
 
 
 @pytest.mark.parametrize("learned", [False, True])
@@ -544,3 +548,31 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
                                                         + (3 * 100 + 50) / 4) / 2)
     assert tried[1]["censored_steps"] == pytest.approx(400.0)
 
+
+
+def test_named_budgets_train_the_house_over_its_own_worlds(tmp_path, monkeypatch):
+    """`exp4.house_budget`: a named budget over TRAIN_WORLDS worlds ('tiny' and a Budget as
+    given), and the CLI builds on it, so `--worlds` still overrides it."""
+    from train import cli
+    from train.thesis.budgets import BUDGETS, replace_budget
+
+    quick = exp4.house_budget("quick")
+    assert (quick.num_worlds, quick.pool_size) == (exp4.TRAIN_WORLDS, exp4.TRAIN_WORLDS)
+    assert quick.total_steps == BUDGETS["quick"].total_steps
+    assert exp4.house_budget("tiny") == BUDGETS["tiny"]
+    mine = replace_budget("quick", num_worlds=64)
+    assert exp4.house_budget(mine) is mine
+    assert exp4.learning_setup("quick").config.num_worlds == exp4.TRAIN_WORLDS
+    seen = []
+
+    def fake(out, budget, seed, missions, progress, command, max_steps, seeds):
+        seen.append(budget)
+        return []
+
+    monkeypatch.setattr(exp4, "run_experiment", fake)
+    monkeypatch.setattr(exp4, "table_markdown", lambda rows: "")
+    base = ["experiment", "exp4", "--out", str(tmp_path), "--no-progress"]
+    assert cli.main([*base, "--quick"]) == 0
+    assert cli.main([*base, "--budget", "demo", "--worlds", "256"]) == 0
+    assert seen[0] == quick
+    assert (seen[1].num_worlds, seen[1].total_steps) == (256, BUDGETS["demo"].total_steps)

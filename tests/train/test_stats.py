@@ -74,3 +74,25 @@ def test_bad_input_is_named():
         stats.percentile_interval([1.0], level=1.5)
     with pytest.raises(stats.StatsError, match="do not split into 3 seeds"):
         stats.row_statistics({"reward": [1.0, 2.0]}, [True, False], seeds=3)
+
+
+def test_where_counts_only_the_selected_missions():
+    # the steps of finished missions: seed 0 finished only its first (0), seed 1 both (4, 8)
+    where = [[True, False], [True, True]]
+    assert stats.seed_means(VALUES, where).tolist() == [0.0, 6.0]
+    seeds, missions = _every_resample()
+    means = stats.resampled_means(VALUES, seeds, missions, where)
+    want = []  # by a loop: each drawn seed's mean over its drawn selected missions
+    for s_draw, m_draw in zip(seeds, missions, strict=True):
+        per_seed = [[VALUES[s][m] for m in ms if where[s][m]] for s, ms in zip(s_draw, m_draw,
+                                                                              strict=True)]
+        kept = [np.mean(x) for x in per_seed if x]
+        want.append(np.mean(kept) if kept else np.nan)
+    np.testing.assert_array_equal(means, want)
+    assert np.isnan(means).any()  # seed 0 drawn twice with only its unfinished mission
+    interval = stats.bootstrap_interval(VALUES, resamples=5000, where=where)
+    assert interval.mean == 3.0 and 0.0 <= interval.low < 3.0 < interval.high <= 8.0
+    with pytest.raises(stats.StatsError, match="no mission"):
+        stats.bootstrap_interval(VALUES, where=[[False, False], [False, False]])
+    with pytest.raises(stats.StatsError, match="shape"):
+        stats.bootstrap_interval(VALUES, where=[True, False])

@@ -31,7 +31,7 @@ import json
 import time
 from collections.abc import Callable, Mapping
 from collections.abc import Sequence as SequenceT
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -78,7 +78,7 @@ from train.thesis.report import merge_curves
 from train.thesis.rewards import movement_reward, shaped_targeting_reward
 from train.thesis.spaces import house_actions as node_actions
 from train.thesis.spaces import movement_observation, targeting_observation
-from train.thesis.stats import LEVEL, METHOD, Interval, row_statistics
+from train.thesis.stats import LEVEL, METHOD, Interval, bootstrap_interval, row_statistics
 
 MOVEMENT, TARGETING = "Movement", "Targeting"
 CONFIGURATIONS = ("Manual", "Learned")
@@ -105,6 +105,22 @@ Temperature = float | Mapping[str, float]
 
 EVAL_STEPS = {"full": 30_000, "quick": 12_000, "demo": 12_000, "tiny": 300}
 """The longest evaluation mission per budget (the scenario's own limit for 'full')."""
+
+TRAIN_WORLDS = 512
+"""Worlds the house trains over at a named budget ('tiny' keeps its own): at the same ticks and
+gradient steps, 512 worlds finish the walls in fewer steps than 128 or 256, and as often as
+either; 1024 finish fewer (docs/results.md)."""
+
+
+def house_budget(budget: str | Budget) -> Budget:
+    """The house's training budget: a named one over `TRAIN_WORLDS` worlds ('tiny' as it is),
+    a `Budget` as given."""
+    if isinstance(budget, Budget):
+        return budget
+    named = budget_of(budget)
+    if budget == "tiny":
+        return named
+    return replace(named, num_worlds=TRAIN_WORLDS, pool_size=TRAIN_WORLDS)
 
 
 # ---------------------------------------------------------------- trees
@@ -204,7 +220,7 @@ def learning_setup(budget: str | Budget, env: SimWorlds | None = None) -> TreeLe
     """The learned tree, its worlds and both nodes' learners: one rollout, two DQNs. Targeting
     learns from Table 7's row plus the aim shaping (`rewards.shaped_targeting_reward`): on the
     sparse row alone it places no block at the quick budget."""
-    budget = budget_of(budget)
+    budget = house_budget(budget)
     algo = house_dqn(budget)
     return TreeLearningSetup(
         tree=learned_tree(), env=env or training_worlds("roof"), blackboard=house_blackboard(),
@@ -384,6 +400,11 @@ def house_row(configuration: str, house: str, evals: SequenceT[HouseEval]) -> di
     row["per_seed"]["finished_steps"] = [
         round(float(np.mean(e.steps[e.finished])), 1) if e.finished.any() else None
         for e in evals]
+    if pooled.finished.any():
+        grid = (len(evals), -1)
+        iv = bootstrap_interval(pooled.steps.reshape(grid), where=pooled.finished.reshape(grid))
+        row["interval"]["finished_steps"] = {k: (round(x, 3) if isinstance(x, float) else x)
+                                             for k, x in iv.as_dict().items()}
     phases = phase_ticks(evals)
     if phases is not None:
         row["phase_ticks"] = phases
@@ -587,20 +608,23 @@ def table_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def seeds_markdown(rows: SequenceT[Mapping[str, Any]]) -> str:
-    """Per row: seeds, finished fraction and steps per mission (unfinished: the limit) with
-    their 95% intervals, and per seed the finished fraction and mean steps of finished
-    missions."""
+    """Per row: seeds, finished fraction, steps per mission (unfinished: the limit) and steps
+    of finished missions with their 95% intervals, and per seed the finished fraction and the
+    mean steps of its finished missions."""
     rows = [r for r in rows if "interval" in r]
     if not rows:
         return ""
     lines = ["", f"**Over seeds** ({METHOD}, {int(LEVEL * 100)}% intervals)", "",
              "| Configuration | House | Seeds | Finished [95% CI] | Steps per mission [95% CI] "
-             "| Finished per seed | Steps of finished missions per seed |", "|" + "---|" * 7]
+             "| Steps of finished missions [95% CI] | Finished per seed "
+             "| Steps of finished missions per seed |", "|" + "---|" * 8]
     for r in rows:
         iv, ps = r["interval"], r["per_seed"]
+        done = Interval(**iv["finished_steps"]).text(0) if "finished_steps" in iv else "-"
         lines.append(
             f"| {r['configuration']} | {r['house']} | {r['seeds']} | "
             f"{Interval(**iv['finished']).text(2)} | {Interval(**iv['steps']).text(0)} | "
+            f"{done} | "
             + ", ".join(f"{x:.2f}" for x in ps["finished"]) + " | "
             + ", ".join("-" if x is None else f"{x:.0f}" for x in ps["finished_steps"]) + " |")
     return "\n".join(lines) + "\n"
@@ -684,7 +708,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         raise ExperimentError(f"houses must be some of {HOUSES}, got {tuple(houses)!r}")
     if max_steps is None:
         max_steps = EVAL_STEPS.get(budget if isinstance(budget, str) else "full", 30_000)
-    budget = budget_of(budget)
+    budget = house_budget(budget)
     out = Path(out_dir)
     if temperature is not None:
         check_temperature(temperature, "temperature")
@@ -744,10 +768,11 @@ __all__ = [
     "temperature_grid", "temperature_text", "evaluate_each", "exp4_conclusions",
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
-    "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_dqn", "learned_tree",
+    "Trained", "compile_house", "curves_of", "evaluate", "gather", "house_budget", "house_dqn",
+    "learned_tree",
     "learned_params", "learning_setup", "on_marker", "make_house_evaluator", "manual_tree",
     "movement_node",
     "place", "plan", "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train",
     "train_keys",
-    "tree_for", "worlds", "write_results",
+    "tree_for", "worlds", "write_results", "TRAIN_WORLDS",
 ]

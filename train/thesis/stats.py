@@ -52,23 +52,48 @@ def _grid(values: Any) -> np.ndarray:
     return v
 
 
-def seed_means(values: Any) -> np.ndarray:
-    """Each seed's mean over its missions: (S, M) -> (S,)."""
-    return _grid(values).mean(axis=1)
+def _where(where: Any, shape: tuple[int, ...]) -> np.ndarray | None:
+    if where is None:
+        return None
+    w = np.asarray(where, bool)
+    if w.shape != shape:
+        raise StatsError(f"where must have the values' shape {shape}, got {w.shape}")
+    return w
 
 
-def resampled_means(values: Any, seed_index: np.ndarray, mission_index: np.ndarray
-                    ) -> np.ndarray:
+def seed_means(values: Any, where: Any = None) -> np.ndarray:
+    """Each seed's mean over its missions (where `where`, NaN for a seed with none):
+    (S, M) -> (S,)."""
+    v = _grid(values)
+    w = _where(where, v.shape)
+    if w is None:
+        return v.mean(axis=1)
+    count = w.sum(axis=1)
+    return np.where(count > 0, (v * w).sum(axis=1) / np.maximum(count, 1), np.nan)
+
+
+def resampled_means(values: Any, seed_index: np.ndarray, mission_index: np.ndarray,
+                    where: Any = None) -> np.ndarray:
     """The statistic of given resamples: resample b takes seeds `seed_index[b]` (B, S) and,
     for its j-th drawn seed, missions `mission_index[b, j]` (B, S, M); returns (B,) means of
-    the drawn seeds' means of their drawn missions."""
+    the drawn seeds' means of their drawn missions. With `where` (S, M) only those missions
+    count: a drawn seed with none of them drawn drops out of its resample, and a resample
+    left with no seed is NaN."""
     v = _grid(values)
+    w = _where(where, v.shape)
     seed_index, mission_index = np.asarray(seed_index), np.asarray(mission_index)
     if seed_index.ndim != 2 or mission_index.shape != (*seed_index.shape, v.shape[1]):
         raise StatsError(f"seed_index (B, S) and mission_index (B, S, M) do not fit values "
                          f"{v.shape}: got {seed_index.shape} and {mission_index.shape}")
     drawn = v[seed_index[..., None], mission_index]  # (B, S, M)
-    return drawn.mean(axis=2).mean(axis=1)
+    if w is None:
+        return drawn.mean(axis=2).mean(axis=1)
+    keep = w[seed_index[..., None], mission_index]
+    count = keep.sum(axis=2)
+    per_seed = (drawn * keep).sum(axis=2) / np.maximum(count, 1)
+    seeds = (count > 0).sum(axis=1)
+    total = np.where(count > 0, per_seed, 0.0).sum(axis=1)
+    return np.where(seeds > 0, total / np.maximum(seeds, 1), np.nan)
 
 
 def percentile_interval(samples: Any, level: float = LEVEL) -> tuple[float, float]:
@@ -87,19 +112,24 @@ def percentile_interval(samples: Any, level: float = LEVEL) -> tuple[float, floa
 
 
 def bootstrap_interval(values: Any, resamples: int = RESAMPLES, level: float = LEVEL,
-                       seed: int = 0) -> Interval:
+                       seed: int = 0, where: Any = None) -> Interval:
     """The mean over seeds of per-seed mission means of `values` (S, M), with its
     hierarchical bootstrap interval from `resamples` resamples drawn from numpy's generator
-    seeded with `seed` (so a table is reproducible)."""
+    seeded with `seed` (so a table is reproducible). `where` (S, M) restricts both to those
+    missions (e.g. the steps of finished missions): seeds without any drop out."""
     v = _grid(values)
+    w = _where(where, v.shape)
+    if w is not None and not w.any():
+        raise StatsError("where selects no mission")
     if int(resamples) < 1:
         raise StatsError(f"resamples must be >= 1, got {resamples}")
     s, m = v.shape
     rng = np.random.default_rng(seed)
     seed_index = rng.integers(0, s, size=(int(resamples), s))
     mission_index = rng.integers(0, m, size=(int(resamples), s, m))
-    low, high = percentile_interval(resampled_means(v, seed_index, mission_index), level)
-    return Interval(float(seed_means(v).mean()), low, high, s, m)
+    means = resampled_means(v, seed_index, mission_index, w)
+    low, high = percentile_interval(means[np.isfinite(means)], level)
+    return Interval(float(np.nanmean(seed_means(v, w))), low, high, s, m)
 
 
 def row_statistics(metrics: dict[str, Any], won: Any, seeds: int) -> dict[str, Any]:
