@@ -576,3 +576,42 @@ def test_named_budgets_train_the_house_over_its_own_worlds(tmp_path, monkeypatch
     assert cli.main([*base, "--budget", "demo", "--worlds", "256"]) == 0
     assert seen[0] == quick
     assert (seen[1].num_worlds, seen[1].total_steps) == (256, BUDGETS["demo"].total_steps)
+
+
+def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp_path,
+                                                                             monkeypatch):
+    """run_experiment validates the temperature on each house's missions (the roof's inner
+    blocks are aimed at from below) and plays Learned there at that house's choice; a given
+    temperature is used for every house without validating."""
+    chosen = {"walls": {"Movement": 2.0, "Targeting": 2.0},
+              "roof": {"Movement": 2.0, "Targeting": 8.0}}
+    validated, played = [], []
+
+    def choose(tree, env, params_at, seeds, missions, key, max_steps, grid, objective):
+        validated.append(env)
+        return chosen[env], [{"temperature": chosen[env], "finished": 1.0,
+                              "censored_steps": 10.0}]
+
+    def evaluate(tree, ticks, env, missions, key, max_steps, tally):
+        played.append((env, tree, ticks))
+        return [_eval([1], [10], [31]) for _ in ticks]
+
+    monkeypatch.setattr(exp4, "worlds", lambda house: house)
+    monkeypatch.setattr(exp4, "tree_for", lambda name, trained, env, mode="predict": (name, {}))
+    monkeypatch.setattr(exp4, "choose_temperature", choose)
+    monkeypatch.setattr(exp4, "learned_params", lambda trained, i, mode, t: {"t": t})
+    monkeypatch.setattr(exp4, "evaluate_each", evaluate)
+    monkeypatch.setattr(exp4, "phase_tally", lambda tree: None)
+    trained = exp4.Trained(trainer=None, params={}, curves={}, steps=0, seconds=0.0)
+    exp4.run_experiment(tmp_path, budget="tiny", trained=trained, progress=False)
+    assert validated == ["walls", "roof"]
+    learned = {env: ticks[0]["t"] for env, tree, ticks in played if tree == "Learned"}
+    assert learned == chosen
+    meta = json.loads((tmp_path / "table.json").read_text())["meta"]
+    assert meta["eval_temperature"] == chosen
+    assert set(meta["temperature_validation"]) == {"walls", "roof"}
+    validated.clear(), played.clear()
+    exp4.run_experiment(tmp_path, budget="tiny", trained=trained, progress=False,
+                        temperature=4.0)
+    assert not validated
+    assert {ticks[0]["t"] for env, tree, ticks in played if tree == "Learned"} == {4.0}

@@ -21,7 +21,7 @@ once, inside one tree.
 
 Departures from the thesis: Targeting learns from Table 7's row plus an aim shaping term;
 training missions start part-way through the house (`house_worlds`); Learned's evaluation
-temperature is chosen per run on validation missions (`choose_temperature`).
+temperature is chosen per run and house on validation missions (`choose_temperature`).
 """
 
 from __future__ import annotations
@@ -700,9 +700,10 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     `train_keys`; or take `trained`, made by `train` on them), evaluate Manual (once) and each
     seed of Learned on the same missions of each house in `houses` (capped at `max_steps`,
     default `EVAL_STEPS` of a named budget), write the folder. In "predict" mode Learned acts
-    at `temperature` (one, or one per node), or when None at the per-node temperatures
-    (`temperature_grid`) with the fewest steps per mission, an unfinished one counted at the
-    limit, on validation missions of the first house (`choose_temperature`)."""
+    at `temperature` (one, or one per node), or when None, in each house, at the per-node
+    temperatures (`temperature_grid`) with the fewest steps per mission, an unfinished one
+    counted at the limit, on validation missions of that house (`choose_temperature`): the
+    roof's inner blocks are aimed at from below, a different task for Targeting."""
     unknown = [h for h in houses if h not in HOUSES]
     if unknown or not houses:
         raise ExperimentError(f"houses must be some of {HOUSES}, got {tuple(houses)!r}")
@@ -722,24 +723,29 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         trained = train(budget, train_keys(seed, seeds), out / "logs", progress)
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
+    temperatures: dict[str, Temperature] = {}
     if budget.eval_mode == "predict":
-        if temperature is None:
-            env = worlds(houses[0])
-            tree, _ = tree_for("Learned", trained, env)
-            temperature, tried = choose_temperature(
-                tree, env, lambda i, t: learned_params(trained, i, "predict", t),
-                trained.seeds, missions, k_validate, max_steps, temperature_grid(),
-                "censored_steps")
-            meta["temperature_validation"] = {"house": houses[0], "missions": missions,
-                                              "objective": "censored_steps", "tried": tried}
-            print("validation: " + "; ".join(
-                f"{temperature_text(r['temperature'])} finished {r['finished']:.2f}, "
-                f"{r['censored_steps']:.0f} steps" for r in tried)
-                  + f" -> {temperature_text(temperature)}", flush=True)
-        meta["eval_temperature"] = (dict(temperature) if isinstance(temperature, Mapping)
-                                    else float(temperature))
-    if temperature is None:
-        temperature = EVAL_TEMPERATURE
+        validation = {}
+        for house in houses:
+            chosen = temperature
+            if chosen is None:
+                env = worlds(house)
+                tree, _ = tree_for("Learned", trained, env)
+                chosen, tried = choose_temperature(
+                    tree, env, lambda i, t: learned_params(trained, i, "predict", t),
+                    trained.seeds, missions, k_validate, max_steps, temperature_grid(),
+                    "censored_steps")
+                validation[house] = {"missions": missions, "objective": "censored_steps",
+                                     "tried": tried}
+                print(f"validation ({house}): " + "; ".join(
+                    f"{temperature_text(r['temperature'])} finished {r['finished']:.2f}, "
+                    f"{r['censored_steps']:.0f} steps" for r in tried)
+                      + f" -> {temperature_text(chosen)}", flush=True)
+            temperatures[house] = (dict(chosen) if isinstance(chosen, Mapping)
+                                   else float(chosen))
+        if validation:
+            meta["temperature_validation"] = validation
+        meta["eval_temperature"] = temperatures
     rows = []
     for house in houses:
         env = worlds(house)
@@ -749,7 +755,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
                 tick = [params]
             else:
                 tree, _ = tree_for(name, trained, env, budget.eval_mode)
-                tick = [learned_params(trained, i, budget.eval_mode, temperature)
+                at = temperatures.get(house, EVAL_TEMPERATURE)
+                tick = [learned_params(trained, i, budget.eval_mode, at)
                         for i in range(trained.seeds)]
             rows.append(house_row(name, house, evaluate_each(
                 tree, tick, env, missions, k_eval, max_steps, phase_tally(tree))))
