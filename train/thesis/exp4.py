@@ -108,8 +108,9 @@ EVAL_STEPS = {"full": 30_000, "quick": 12_000, "demo": 12_000, "tiny": 300}
 
 TRAIN_WORLDS = 512
 """Worlds the house trains over at a named budget ('tiny' keeps its own): at the same ticks and
-gradient steps, 512 worlds finish the walls in fewer steps than 128 or 256, and as often as
-either; 1024 finish fewer (docs/results.md)."""
+gradient steps, 512 worlds finish the walls in fewer steps than 128 or 256 (the target network
+is copied after more gradient steps), and as often; 1024 finish fewer; at 524k ticks the roof
+finishes less often than over 128 (docs/results.md)."""
 
 
 def house_budget(budget: str | Budget) -> Budget:
