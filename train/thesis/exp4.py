@@ -403,9 +403,8 @@ def house_row(configuration: str, house: str, evals: SequenceT[HouseEval]) -> di
         for e in evals]
     if pooled.finished.any():
         grid = (len(evals), -1)
-        iv = bootstrap_interval(pooled.steps.reshape(grid), where=pooled.finished.reshape(grid))
-        row["interval"]["finished_steps"] = {k: (round(x, 3) if isinstance(x, float) else x)
-                                             for k, x in iv.as_dict().items()}
+        row["interval"]["finished_steps"] = bootstrap_interval(
+            pooled.steps.reshape(grid), where=pooled.finished.reshape(grid)).rounded()
     phases = phase_ticks(evals)
     if phases is not None:
         row["phase_ticks"] = phases

@@ -39,6 +39,11 @@ class Interval:
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    def rounded(self, digits: int = 3) -> dict[str, Any]:
+        """`as_dict` with the floats rounded (what a table.json row stores)."""
+        return {k: (round(x, digits) if isinstance(x, float) else x)
+                for k, x in self.as_dict().items()}
+
     def text(self, digits: int = 1) -> str:
         return f"{self.mean:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
 
@@ -144,8 +149,7 @@ def row_statistics(metrics: dict[str, Any], won: Any, seeds: int) -> dict[str, A
             raise StatsError(f"{name}: {flat.size} missions do not split into {seeds} seeds")
         grid = flat.reshape(seeds, -1)
         out["per_seed"][name] = [round(float(x), 3) for x in seed_means(grid)]
-        out["interval"][name] = {k: (round(x, 3) if isinstance(x, float) else x)
-                                 for k, x in bootstrap_interval(grid).as_dict().items()}
+        out["interval"][name] = bootstrap_interval(grid).rounded()
     won = np.asarray(won, bool).reshape(seeds, -1)
     out["per_seed"]["won"] = [int(x) for x in won.sum(axis=1)]
     return out
