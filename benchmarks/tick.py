@@ -6,10 +6,12 @@ Protocol: the jax variants run T ticks as one jitted `lax.scan` over random obse
 generated before the timed region, and consume each tick's status and command by folding them
 into a per-world int32 checksum (as a rollout feeds the command to the simulator; nothing is dead
 code). `jaxbt_full_trace` also folds every node's ticked flag and status into it;
-`jaxbt_trace_stored` returns the whole per-tick trace (T, B, n) instead. Host variants (numpy,
-plain Python, py_trees) tick the same kind of observations. All variants are checked to agree
-with plain Python on a shared sample before timing; variants are timed in interleaved rounds
-(medians) so a busy machine slows them alike, in a new random order each round, each sample
+`jaxbt_trace_words` folds the same trace in its packed form (`Trace.words`: three 32-bit
+bitsets per 32 nodes, `jaxbt.trace_words`); `jaxbt_trace_stored` and `jaxbt_words_stored`
+return the whole per-tick trace, (T, B, n) arrays or (T, B, 3, words), instead. Host variants
+(numpy, plain Python, py_trees) tick the same kind of observations. All variants are checked to
+agree with plain Python on a shared sample before timing; variants are timed in interleaved
+rounds (medians) so a busy machine slows them alike, in a new random order each round, each sample
 preceded by one untimed call and repeated to last at least 30 ms (quick) or 100 ms; ratios
 against the fused version are taken round by round (median and range). Generated trees of
 10..1000 nodes are compiled and ticked in child processes with a time limit.
@@ -192,7 +194,10 @@ def scan_runner(batched_tick, consume, store_trace: bool = False):
             state, acc, key = c
             key, sub = jax.random.split(key)
             state, out = batched_tick(state, obs_t, sub)
-            ys = (out["trace_ticked"], out["trace_status"]) if store_trace else None
+            ys = None
+            if store_trace:
+                ys = out["trace_words"] if "trace_words" in out else (out["trace_ticked"],
+                                                                      out["trace_status"])
             return (state, consume(acc, out), key), ys
 
         (state, acc, _), ys = jax.lax.scan(body, (state, acc, key), obs)
@@ -226,6 +231,17 @@ def consume_with_trace(acc, out):
     return acc * 3 + _fold(out) + (trace * weights).sum(axis=-1)
 
 
+def consume_with_words(acc, out):
+    """As consume_outputs, plus every word of the packed trace folded in per world."""
+    import jax
+    import jax.numpy as jnp
+
+    words = jax.lax.bitcast_convert_type(out["trace_words"], jnp.int32)
+    flat = words.reshape(words.shape[0], -1)
+    weights = jnp.arange(1, flat.shape[-1] + 1, dtype=jnp.int32)
+    return acc * 3 + _fold(out) + (flat * weights).sum(axis=-1)
+
+
 def zero_acc(batch: int):
     import jax.numpy as jnp
 
@@ -242,8 +258,9 @@ def compile_figure13():
     return jaxbt.compile(figure13(IN_RANGE, SAFE), obs=figure13_obs(), command=commands.noop())
 
 
-def jaxbt_batched_tick(bt, batch: int, full_trace: bool):
-    """vmap of the compiled tick over worlds, returning status and command (and the trace)."""
+def jaxbt_batched_tick(bt, batch: int, full_trace: bool, words: bool = False):
+    """vmap of the compiled tick over worlds, returning status and command (and the trace, as
+    per-node arrays or, with `words`, packed)."""
     import jax
 
     tick = jax.vmap(bt.tick, in_axes=(None, 0, 0, 0))
@@ -251,7 +268,9 @@ def jaxbt_batched_tick(bt, batch: int, full_trace: bool):
     def batched(state, obs_t, key):
         out = tick({}, state, obs_t, jax.random.split(key, batch))
         res = {"status": out.status, **{k: out.command[k] for k in OUTPUTS[1:]}}
-        if full_trace:
+        if words:
+            res["trace_words"] = out.trace.words
+        elif full_trace:
             res["trace_ticked"] = out.trace.ticked
             res["trace_status"] = out.trace.status
         return out.state, res
@@ -385,7 +404,7 @@ def run_numpy(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def jax_runner(batched_tick, batch: int, ticks: int, state, full_trace: bool = False,
-               store_trace: bool = False, obs_fn=None):
+               store_trace: bool = False, obs_fn=None, words: bool = False):
     """A jitted scan over pre-generated obs; returns (XLA compile seconds, a thunk running it)."""
     import jax
 
@@ -395,8 +414,9 @@ def jax_runner(batched_tick, batch: int, ticks: int, state, full_trace: bool = F
     obs = jax.jit(lambda k: jax.vmap(lambda kk: obs_fn(kk, batch))(
         jax.random.split(k, ticks)))(jax.random.key(3))
     acc = zero_acc(batch)
-    run = scan_runner(batched_tick, consume_with_trace if full_trace else consume_outputs,
-                      store_trace)
+    consume = (consume_with_words if words and not store_trace else
+                consume_with_trace if full_trace else consume_outputs)
+    run = scan_runner(batched_tick, consume, store_trace)
     key = jax.random.key(4)
     start = time.perf_counter()
     compiled = run.lower(key, state, acc, obs).compile()
@@ -452,6 +472,11 @@ def paired_ratio(times: dict[str, np.ndarray], work: dict, a: str, b: str) -> tu
     return float(np.median(r)), float(r.min()), float(r.max())
 
 
+TRACE_VARIANTS = ("jaxbt", "jaxbt_full_trace", "jaxbt_trace_words", "jaxbt_trace_stored",
+                  "jaxbt_words_stored")
+"""The jaxbt variants compared with the hand-fused version round by round."""
+
+
 def bench_figure13(batches, quick: bool) -> tuple[dict, dict]:
     bt = compile_figure13()
     check_agreement(bt)
@@ -464,8 +489,12 @@ def bench_figure13(batches, quick: bool) -> tuple[dict, dict]:
             "jaxbt": (jaxbt_batched_tick(bt, B, False), init_states(bt, B), {}),
             "jaxbt_full_trace": (jaxbt_batched_tick(bt, B, True), init_states(bt, B),
                                  {"full_trace": True}),
+            "jaxbt_trace_words": (jaxbt_batched_tick(bt, B, True, words=True),
+                                  init_states(bt, B), {"words": True}),
             "jaxbt_trace_stored": (jaxbt_batched_tick(bt, B, True), init_states(bt, B),
                                    {"store_trace": True}),
+            "jaxbt_words_stored": (jaxbt_batched_tick(bt, B, True, words=True),
+                                   init_states(bt, B), {"store_trace": True, "words": True}),
             "fused_jax": (fused_batched_tick, None, {}),
         }
         thunks, work = {}, {}
@@ -485,7 +514,7 @@ def bench_figure13(batches, quick: bool) -> tuple[dict, dict]:
         row = {k: work[k] / float(np.median(v)) for k, v in times.items()}
         table[B] = row
         spread[B] = {name: paired_ratio(times, work, name, "fused_jax")
-                     for name in ("jaxbt", "jaxbt_full_trace", "jaxbt_trace_stored")}
+                     for name in TRACE_VARIANTS}
         ratios = "  ".join(f"{k}/fused={m:.2f} [{lo:.2f}, {hi:.2f}]"
                            for k, (m, lo, hi) in spread[B].items())
         print(f"B={B:6d} " + "  ".join(f"{k}={v:.3g}" for k, v in row.items()) + "\n         "
@@ -539,13 +568,14 @@ def bench_generated(sizes, quick: bool, batch: int, limit_s: float) -> dict[int,
 
 # ----------------------------------------------------------------------------- report
 def markdown(table, spread, generated, batch: int, gen_batch: int) -> str:
-    cols = ["jaxbt", "jaxbt_full_trace", "jaxbt_trace_stored", "fused_jax", "numpy",
-            "plain_python", "py_trees"]
+    cols = [*TRACE_VARIANTS, "fused_jax", "numpy", "plain_python", "py_trees"]
     lines = ["## Tick throughput: the Figure 13 tree", "",
              "Agent-ticks per second (median of interleaved rounds); jax variants run jit + "
              "`lax.scan` over pre-generated random observations, folding status and command "
              "into a per-world checksum each tick; `jaxbt_full_trace` also folds in every "
-             "node's ticked flag and status, `jaxbt_trace_stored` returns the (T, B, n) trace.",
+             "node's ticked flag and status, `jaxbt_trace_words` the same trace packed "
+             "(`Trace.words`, three bitsets), `jaxbt_trace_stored` returns the (T, B, n) "
+             "trace and `jaxbt_words_stored` the (T, B, 3, words) packed one.",
              "",
              "| worlds | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
     for B, row in table.items():
@@ -554,15 +584,18 @@ def markdown(table, spread, generated, batch: int, gen_batch: int) -> str:
     lines += ["", f"At {batch} worlds: jaxbt / py_trees = {r['jaxbt'] / r['py_trees']:.0f}x "
               f"(target >= 5000x), jaxbt / numpy = {r['jaxbt'] / r['numpy']:.2f}x (target >= 3x), "
               f"jaxbt / fused jax = {r['jaxbt'] / r['fused_jax']:.2f}x (target >= 0.7x); "
-              f"with the whole trace: {r['jaxbt_full_trace'] / r['fused_jax']:.2f}x fused.", "",
+              f"with the whole trace: {r['jaxbt_full_trace'] / r['fused_jax']:.2f}x fused as "
+              f"per-node arrays, {r['jaxbt_trace_words'] / r['fused_jax']:.2f}x as packed "
+              "words.", "",
               "Against the hand-fused version, per round (each round times every variant "
               "once, in a new random order; median [lowest, highest] over the rounds):", "",
-              "| worlds | jaxbt / fused | full trace / fused | trace stored / fused |",
-              "|---|---|---|---|"]
+              "| worlds | jaxbt / fused | full trace / fused | trace words / fused "
+              "| trace stored / fused | words stored / fused |",
+              "|---|---|---|---|---|---|"]
     for B, row in spread.items():
         lines.append(f"| {B} | " + " | ".join(
             "{:.2f} [{:.2f}, {:.2f}]".format(*row[k])
-            for k in ("jaxbt", "jaxbt_full_trace", "jaxbt_trace_stored")) + " |")
+            for k in TRACE_VARIANTS) + " |")
     if hasattr(os, "getloadavg"):
         lines += ["", f"Load average at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} "
                   "cores (the rounds' spread is the machine's)."]
@@ -602,13 +635,15 @@ def main(argv=None) -> None:
     r = table[batch]
     ratios = {"vs_py_trees": r["jaxbt"] / r["py_trees"], "vs_numpy": r["jaxbt"] / r["numpy"],
               "vs_fused_jax": r["jaxbt"] / r["fused_jax"],
-              "full_trace_vs_fused_jax": r["jaxbt_full_trace"] / r["fused_jax"]}
+              "full_trace_vs_fused_jax": r["jaxbt_full_trace"] / r["fused_jax"],
+              "trace_words_vs_fused_jax": r["jaxbt_trace_words"] / r["fused_jax"]}
     print("ratios at 4096 worlds: " + ", ".join(f"{k}={v:.3g}" for k, v in ratios.items()))
     _report.write_section("tick", markdown(table, spread, generated, batch, gen_batch))
     _report.emit({
         "bench": "tick", "batch": batch,
         "agent_ticks_per_s": {k: r[k] for k in ("jaxbt", "py_trees", "plain_python", "numpy",
-                                                "fused_jax", "jaxbt_full_trace")},
+                                                "fused_jax", "jaxbt_full_trace",
+                                                "jaxbt_trace_words")},
         "compile_s": {str(n): generated[n].get("compile_s") for n in (100, 1000)},
         "ratios": ratios,
         "per_batch": {str(B): row for B, row in table.items()},

@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxbt import trace_words
 from jaxbt.blackboard import AGE_LIMIT, BlackboardView, Entry
 from jaxbt.checks import (
     LeafContext,
@@ -386,7 +387,8 @@ class _Tick:
             known={k: jnp.asarray(v, bool) for k, v in self.known.items()},
             age={k: jnp.asarray(v, jnp.int32) for k, v in self.age.items()})
         return TickOut(status, command, state,
-                       Trace(ticked, codes, {}, _bit_vector(invalid) & ticked))
+                       Trace(ticked, codes, {}, _bit_vector(invalid) & ticked,
+                             trace_words.pack_trace(ticked, codes)))
 
     def ev(self, i: int, mask: Bool) -> St:
         """Evaluate node i as if ticked, applying its effects under `mask`."""
@@ -594,41 +596,27 @@ class _Tick:
         )
 
     def _trace(self) -> Trace:
-        ticked = _bit_vector(self.ticked)
-        succ = _bit_vector([s.succ for s in self.st])
-        run = _bit_vector([s.run for s in self.st])
-        code = jnp.where(succ, jnp.int8(SUCCESS), jnp.where(run, jnp.int8(RUNNING),
-                                                            jnp.int8(FAILURE)))
-        status = jnp.where(ticked, code, jnp.int8(0))
+        ticked_words = trace_words.pack_flags(self.ticked)
+        words = jnp.stack([ticked_words,  # a node not ticked has no status, whatever st says
+                           trace_words.pack_flags([s.succ for s in self.st]) & ticked_words,
+                           trace_words.pack_flags([s.run for s in self.st]) & ticked_words])
+        ticked, status = trace_words.unpack(words, len(self.st))
         learning = dict(self.learning)
         for i in self.layout.learning:  # learning nodes under statically unticked branches
             node = self.infos[i].node
             if node.name not in learning:
                 key = self.keys[self.layout.learning.index(i)]
                 learning[node.name] = _idle_learning_trace(self.tree, node, self.params, key)
-        return Trace(ticked, status, learning, _bit_vector(self.invalid))
+        return Trace(ticked, status, learning, _bit_vector(self.invalid), words)
 
 
 def _bit_vector(flags: list[Bool]) -> jax.Array:
-    """Stack per-node booleans cheaply: pack them 32 to a word in one elementwise pass, then
-    unpack the words in one vectorised pass. Stacking scalars directly makes XLA emit one kernel
-    per node (a minor-axis concatenate under vmap), which is slow to compile and to run."""
-    n = len(flags)
-    if n == 0:
+    """Stack per-node booleans cheaply: packed 32 to a word in one elementwise pass, then
+    unpacked in one vectorised pass (`jaxbt.trace_words`). Stacking scalars directly makes XLA
+    emit one kernel per node (a minor-axis concatenate under vmap), slow to compile and run."""
+    if not flags:
         return jnp.zeros((0,), bool)
-    words = []
-    for start in range(0, n, 32):
-        word: Any = jnp.uint32(0)
-        for bit, flag in enumerate(flags[start:start + 32]):
-            if flag is True:
-                word = word | jnp.uint32(1 << bit)
-            elif flag is not False:
-                word = word | (jnp.asarray(flag, jnp.uint32) << jnp.uint32(bit))
-        words.append(jnp.asarray(word, jnp.uint32))
-    packed = jnp.stack(words)
-    shifts = jnp.arange(32, dtype=jnp.uint32)
-    bits = (packed[:, None] >> shifts[None, :]) & jnp.uint32(1)
-    return bits.reshape(-1)[:n].astype(bool)
+    return trace_words.unpack_flags(trace_words.pack_flags(flags), len(flags))
 
 
 def _count(xs: Any) -> Any:

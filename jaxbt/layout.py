@@ -79,12 +79,14 @@ class Trace(NamedTuple):
     (INVALID where not ticked); plus the learning nodes' traces by name. `invalid` flags the
     ticked nodes that returned an out-of-range value this tick (an action's traced status not
     SUCCESS/FAILURE/RUNNING, a learning node's policy choosing outside its action space); they
-    tick as FAILURE. `trace.invalid.sum()` counts them."""
+    tick as FAILURE. `trace.invalid.sum()` counts them. `words` is `ticked` and `status`
+    packed as three bitsets (`jaxbt.trace_words`): the cheap form to consume or store."""
 
     ticked: jax.Array
     status: jax.Array
     learning: dict[str, LearningTrace]
     invalid: Any = None  # bool[n]; None only where a Trace is built by hand
+    words: Any = None  # uint32[3, ceil(n / 32)]; None only where a Trace is built by hand
 
 
 class TickOut(NamedTuple):

@@ -49,9 +49,24 @@ def pick(tree_out, t: int, w: int):
     return jax.tree.map(lambda x: x[t, w], tree_out)
 
 
+def bitsets(ticked: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """The trace's words computed bit by bit in Python: rows ticked, SUCCESS, RUNNING; node i at
+    bit i % 32 of word i // 32."""
+    ticked, status = np.asarray(ticked, bool), np.asarray(status)
+    n = ticked.shape[-1]
+    rows = (ticked, ticked & (status == bt.SUCCESS), ticked & (status == bt.RUNNING))
+    words = np.zeros(ticked.shape[:-1] + (3, -(-n // 32)), np.uint32)
+    for r, flags in enumerate(rows):
+        for i in range(n):
+            words[..., r, i // 32] |= flags[..., i].astype(np.uint32) << np.uint32(i % 32)
+    return words
+
+
 def assert_tick_equal(tree: bt.CompiledTree, got, want, where: str) -> None:
     np.testing.assert_array_equal(got.trace.ticked, want.trace.ticked, err_msg=f"{where} ticked")
     np.testing.assert_array_equal(got.trace.status, want.trace.status, err_msg=f"{where} trace")
+    np.testing.assert_array_equal(got.trace.words, bitsets(want.trace.ticked, want.trace.status),
+                                  err_msg=f"{where} trace words")
     assert int(got.status) == int(want.status), where
     for field in want.command:
         np.testing.assert_array_equal(got.command[field], want.command[field],
