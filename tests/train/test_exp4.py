@@ -585,10 +585,11 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
     temperature is used for every house without validating."""
     chosen = {"walls": {"Movement": 2.0, "Targeting": 2.0},
               "roof": {"Movement": 2.0, "Targeting": 8.0}}
-    validated, played = [], []
+    validated, played, objectives = [], [], {}
 
     def choose(tree, env, params_at, seeds, missions, key, max_steps, grid, objective):
         validated.append(env)
+        objectives[env] = objective
         return chosen[env], [{"temperature": chosen[env], "finished": 1.0,
                               "censored_steps": 10.0}]
 
@@ -605,6 +606,7 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
     trained = exp4.Trained(trainer=None, params={}, curves={}, steps=0, seconds=0.0)
     exp4.run_experiment(tmp_path, budget="tiny", trained=trained, progress=False)
     assert validated == ["walls", "roof"]
+    assert objectives == {"walls": "censored_steps", "roof": "finished"}  # each house's target
     learned = {env: ticks[0]["t"] for env, tree, ticks in played if tree == "Learned"}
     assert learned == chosen
     meta = json.loads((tmp_path / "table.json").read_text())["meta"]

@@ -94,11 +94,16 @@ EVAL_TEMPERATURES = (1.0, 2.0, 4.0, 8.0)
 nodes loop at a face or in a pit, and how much noise breaks the loops is a property of the
 trained Q-values, so each run picks it on validation missions, not on the table's."""
 
-NODE_TEMPERATURES = {MOVEMENT: (1.0, 2.0, 4.0, 8.0), TARGETING: (2.0, 8.0)}
+NODE_TEMPERATURES = {MOVEMENT: (1.0, 2.0, 4.0, 8.0), TARGETING: (2.0, 8.0, 16.0)}
 """Per learning node, the temperatures `run_experiment` combines into its candidates
 (`temperature_grid`): the nodes' Q-values have their own scales (Table 7's rewards, scaled by
 `MOVEMENT_SCALE` and `TARGETING_SCALE`), so one temperature for both is either too cold for
-Targeting's loops or random walk for Movement."""
+Targeting's loops or random walk for Movement; the roof's aim from below loops more."""
+
+HOUSE_OBJECTIVES = {"walls": "censored_steps", "roof": "finished"}
+"""How each house's validation picks Learned's temperatures, after that house's target: the
+walls' counts steps (the fewest per mission, an unfinished one at the limit: the expected time
+to build), the roof's counts missions finished."""
 
 Temperature = float | Mapping[str, float]
 """An evaluation temperature: one for every DQN node, or one per node name."""
@@ -701,9 +706,9 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     seed of Learned on the same missions of each house in `houses` (capped at `max_steps`,
     default `EVAL_STEPS` of a named budget), write the folder. In "predict" mode Learned acts
     at `temperature` (one, or one per node), or when None, in each house, at the per-node
-    temperatures (`temperature_grid`) with the fewest steps per mission, an unfinished one
-    counted at the limit, on validation missions of that house (`choose_temperature`): the
-    roof's inner blocks are aimed at from below, a different task for Targeting."""
+    temperatures (`temperature_grid`) that are best by `HOUSE_OBJECTIVES` on validation
+    missions of that house (`choose_temperature`): the roof's inner blocks are aimed at from
+    below, a different task for Targeting."""
     unknown = [h for h in houses if h not in HOUSES]
     if unknown or not houses:
         raise ExperimentError(f"houses must be some of {HOUSES}, got {tuple(houses)!r}")
@@ -734,8 +739,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
                 chosen, tried = choose_temperature(
                     tree, env, lambda i, t: learned_params(trained, i, "predict", t),
                     trained.seeds, missions, k_validate, max_steps, temperature_grid(),
-                    "censored_steps")
-                validation[house] = {"missions": missions, "objective": "censored_steps",
+                    HOUSE_OBJECTIVES[house])
+                validation[house] = {"missions": missions, "objective": HOUSE_OBJECTIVES[house],
                                      "tried": tried}
                 print(f"validation ({house}): " + "; ".join(
                     f"{temperature_text(r['temperature'])} finished {r['finished']:.2f}, "
@@ -769,7 +774,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 
 __all__ = [
-    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "NODE_TEMPERATURES",
+    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "HOUSE_OBJECTIVES",
+    "NODE_TEMPERATURES",
     "OBJECTIVES", "PHASES", "Temperature", "phase_tally", "phase_ticks", "phases_markdown",
     "best_temperature", "choose_temperature", "eval_key",
     "temperature_grid", "temperature_text", "evaluate_each", "exp4_conclusions",
