@@ -46,12 +46,13 @@ def pack_flags(flags: list[Any]) -> jax.Array:
 def pack_array(flags: jax.Array) -> jax.Array:
     """uint32[..., word_count(n)] from bool[..., n]."""
     n = flags.shape[-1]
+    if n == 0:
+        return jnp.zeros(flags.shape[:-1] + (0,), jnp.uint32)
     width = word_count(n) * WORD_BITS
     padded = jnp.pad(flags.astype(jnp.uint32), [(0, 0)] * (flags.ndim - 1) + [(0, width - n)])
     grouped = padded.reshape(flags.shape[:-1] + (word_count(n), WORD_BITS))
     shifts = jnp.arange(WORD_BITS, dtype=jnp.uint32)
-    return jnp.bitwise_or.reduce(grouped << shifts, axis=-1) if n else \
-        jnp.zeros(flags.shape[:-1] + (0,), jnp.uint32)
+    return jnp.bitwise_or.reduce(grouped << shifts, axis=-1)
 
 
 def unpack_flags(words: jax.Array, n: int) -> jax.Array:
