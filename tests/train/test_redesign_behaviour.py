@@ -2,7 +2,8 @@
 PPO 5 obs rows and of DQN and PPO on CartPole, on fixed keys, against recorded metrics
 (tests/train/data/redesign_behaviour.json). The tree rows are as recorded at the commit before
 the train/ redesign; the flat CartPole rows were re-recorded when EnvBatch began drawing a
-rollout's resets before the rollout (`EnvBatch.draw_resets`), which changed their random stream.
+rollout's resets before the rollout (`EnvBatch.draw_resets`), which changed their random stream,
+and again, unchanged in value, when they were cut to the prefix that agrees across CPUs.
 
     python tests/train/test_redesign_behaviour.py --record [LABEL ...]   # rewrite the fixture
 """
@@ -52,9 +53,12 @@ def _run_tree_row(name):
 
 def _run_flat_row(label):
     env, env_params = make_gymnax("CartPole-v1")
-    config = (DQNConfig.cartpole(total_timesteps=32 * 100 * 3, updates_per_call=100,
+    # The first 60 DQN / 6 PPO updates of longer schedules. CartPole's trajectories part where
+    # float rounding flips one action: on another CPU that came at DQN's 100th update and PPO's
+    # 9th; these prefixes agreed there within a tenth of the tolerance below.
+    config = (DQNConfig.cartpole(total_timesteps=32 * 100 * 3, updates_per_call=20,
                                  learning_starts=500) if label == "dqn_cartpole"
-              else PPOConfig.cartpole(total_timesteps=32 * 64 * 30))
+              else PPOConfig.cartpole(total_timesteps=32 * 64 * 30, updates_per_call=2))
     trainer = make_train(config, env, env_params)
     state = trainer.init(jax.random.key(3))
     update = jax.jit(trainer.update)
