@@ -127,14 +127,11 @@ def __getattr__(name: str) -> Any:
 # Module-level jitted functions with the env static (hashed by identity), so every adapter over
 # the same SimEnv and batch size shares one compilation.
 def _replace_finished(env: SimEnv, key: jax.Array, worlds: Any, pool: Any) -> Any:
-    """Worlds whose mission is over replaced from the pool (`sims.reset_done`, keeping the mob
-    rotation), each with a fresh world key; skipped when no world is over."""
+    """Worlds whose mission is over replaced from the pool (`sims.reset_done`: the mob rotation
+    kept, a fresh key each); skipped when no world is over."""
 
     def replace(worlds):
-        k_pick, k_world = jax.random.split(key)
-        new = sims.reset_done(worlds, pool, k_pick, env.static.n_mob_types)
-        fresh_keys = jax.random.split(k_world, worlds.mission_over.shape[0])
-        return new.replace(key=jax.lax.select(worlds.mission_over, fresh_keys, new.key))
+        return sims.reset_done(worlds, pool, key, env.static.n_mob_types)
 
     return jax.lax.cond(jnp.any(worlds.mission_over), replace, lambda w: w, worlds)
 

@@ -66,6 +66,15 @@ def replace_finished(done: jax.Array, pick: jax.Array, pool: Any, current: Any) 
     return jax.lax.cond(done.sum() <= limit, sparse, dense, current)
 
 
+def fresh_keys(key: jax.Array, done: jax.Array, worlds: Any) -> Any:
+    """`worlds` (batched, with a `key` field) with each finished world (`done`) given a key of
+    its own from `key`. A pool world carries the key it was generated with, and its per-tick
+    noise is drawn from that key, so without this every mission started from pool world i
+    would replay the same mob and arrow noise."""
+    new = jax.random.split(key, done.shape[0])
+    return worlds.replace(key=jax.lax.select(done, new, worlds.key))
+
+
 def rotation_pick(key: jax.Array, mission: jax.Array, size: int, n_mob_types: int = 1
                   ) -> jax.Array:
     """For each world (its `mission` number), a random pool index whose enemy type is the next
@@ -78,8 +87,10 @@ def rotation_pick(key: jax.Array, mission: jax.Array, size: int, n_mob_types: in
 def reset_done(worlds: World, pool: World, key: jax.Array, n_mob_types: int = 1) -> World:
     """Replace each world whose mission is over by a pool world (picked at random, keeping the
     mob rotation: the new world's enemy type is the next one after the finished world's); the
-    mission counter carries on. Only the finished worlds are written (`replace_finished`)."""
+    mission counter carries on, and each new world gets a fresh key (`fresh_keys`). Only the
+    finished worlds are written (`replace_finished`)."""
     finished = worlds.mission_over
-    pick = rotation_pick(key, worlds.mission, pool.mission.shape[0], n_mob_types)
-    new = replace_finished(finished, pick, pool, worlds)
+    k_pick, k_world = jax.random.split(key)
+    pick = rotation_pick(k_pick, worlds.mission, pool.mission.shape[0], n_mob_types)
+    new = fresh_keys(k_world, finished, replace_finished(finished, pick, pool, worlds))
     return new.replace(mission=jnp.where(finished, worlds.mission + 1, worlds.mission))

@@ -9,6 +9,8 @@ import pytest
 from train.algos.probes import Truncated
 from train.envs.batch import EnvBatch, evaluate_policy
 from train.envs.gymnax import GymnaxEnv, make_gymnax
+from train.envs.typed import TypedWorlds
+from train.envs.worlds import SimWorlds
 
 
 def test_gymnax_adapter_matches_gymnax_step_and_splits_truncation():
@@ -95,3 +97,25 @@ def test_bad_spaces_are_refused_by_name():
         EnvBatch(BoxActions(), 2)
     with pytest.raises(ValueError, match="n_envs"):
         EnvBatch(Truncated(), 0)
+
+
+@pytest.mark.parametrize("typed", [False, True])
+def test_missions_drawn_from_one_pool_world_play_out_differently(typed):
+    # A pool world carries the key it was generated with and its mobs' per-tick noise comes
+    # from that key: the two missions below start from the same pool world and get the same
+    # commands, so only a fresh key per drawn world makes them differ.
+    env = (TypedWorlds(scenario="mob_rotation") if typed
+           else SimWorlds())
+    pool = env.make_pool(jax.random.key(0), 1)
+    obs, worlds = jax.vmap(env.reset)(jax.random.split(jax.random.key(1), 3))
+    done = jnp.array([True, True, False])
+    obs, worlds = jax.jit(env.reset_done)(jax.random.key(2), pool, obs, worlds, done)
+    same_start = jax.tree.map(lambda a: np.asarray(a[0] == a[1]).all(), worlds.mobs)
+    assert all(jax.tree.leaves(same_start))  # both are pool world 0
+    keys = np.asarray(jax.random.key_data(worlds.key))
+    assert not np.array_equal(keys[0], keys[1])
+
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None)))
+    for _ in range(60):
+        obs, worlds, *_ = step(jax.random.split(jax.random.key(3), 3), worlds, env.command)
+    assert not np.allclose(np.asarray(worlds.mobs.pos[0]), np.asarray(worlds.mobs.pos[1]))

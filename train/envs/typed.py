@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sims.pool import replace_finished
+from sims.pool import fresh_keys, replace_finished
 from train.envs.worlds import SimWorlds
 
 
@@ -60,15 +60,16 @@ class TypedWorlds(SimWorlds):
 
     def reset_done(self, key, pool, obs, state, done):
         """Replace each finished world by a pool world of a freshly drawn type (pool world i has
-        type i mod n_types)."""
+        type i mod n_types), with a fresh key (`sims.pool.fresh_keys`)."""
         n_types = int(self.static.n_mob_types)
         size = pool.state.mission.shape[0]
-        k_type, k_pick = jax.random.split(key)
+        k_type, k_pick, k_world = jax.random.split(key, 3)
         kind = self._draw(k_type, done.shape)
         groups = max(size // n_types, 1)
         pick = jnp.minimum(jax.random.randint(k_pick, done.shape, 0, groups) * n_types + kind,
                            size - 1)
-        return replace_finished(done, pick, (pool.obs, pool.state), (obs, state))
+        obs, state = replace_finished(done, pick, (pool.obs, pool.state), (obs, state))
+        return obs, fresh_keys(k_world, done, state)
 
 
 def rotation_reset(worlds: SimWorlds):

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from sims.pool import replace_finished, rotation_pick
+from sims.pool import fresh_keys, replace_finished, rotation_pick
 
 Obs = dict[str, jax.Array]
 
@@ -175,10 +175,13 @@ class SimWorlds(WorldEnv):
 
     def reset_done(self, key, pool, obs, state, done):
         """As `sims.reset_done` (the mob rotation carries on: the next world's enemy type follows
-        the finished one's), with the pool worlds' observations gathered, not recomputed."""
-        pick = rotation_pick(key, state.mission, pool.state.mission.shape[0],
+        the finished one's), with the pool worlds' observations gathered, not recomputed, and
+        each drawn world given a fresh key (`sims.pool.fresh_keys`)."""
+        k_pick, k_world = jax.random.split(key)
+        pick = rotation_pick(k_pick, state.mission, pool.state.mission.shape[0],
                              int(self.static.n_mob_types))
         obs, new_state = replace_finished(done, pick, (pool.obs, pool.state), (obs, state))
+        new_state = fresh_keys(k_world, done, new_state)
         return obs, new_state.replace(mission=jnp.where(done, state.mission + 1, state.mission))
 
 
