@@ -4,13 +4,13 @@ policy in a type node that observes the type); the whole runner on a tiny budget
 from __future__ import annotations
 
 import json
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from _fight_obs import batch_obs, fake_fight_world
+from flax import struct
 
 from jaxbt.learning import observation_space
 from train.envs.typed import TypedWorlds, inverse_length_weights, rotation_types
@@ -34,8 +34,10 @@ CONFIG = TreeConfig(num_worlds=8, rollout_steps=4, total_steps=8 * 4 * 4, update
                     pool_size=8)
 
 
-class _State(NamedTuple):
+@struct.dataclass
+class _State:
     mission: jax.Array
+    key: jax.Array
 
 
 def test_inverse_length_weights_equalise_expected_ticks():
@@ -57,15 +59,19 @@ def test_finished_worlds_get_pool_worlds_of_types_drawn_by_weight():
     weights = (0.1, 0.2, 0.7)
     worlds = TypedWorlds("mob_rotation", type_weights=weights)
     size, n = 30, 4000
-    pool = Pool({"enemy_type": jnp.arange(size) % 3}, _State(jnp.arange(size)))
+    pool = Pool({"enemy_type": jnp.arange(size) % 3},
+                _State(jnp.arange(size), jax.random.split(jax.random.key(1), size)))
     obs = {"enemy_type": jnp.full((n,), -1)}
-    state = _State(jnp.full((n,), -1))
+    state = _State(jnp.full((n,), -1), jax.random.split(jax.random.key(2), n))
     done = jnp.arange(n) % 2 == 0
     new_obs, new_state = jax.jit(worlds.reset_done)(jax.random.key(0), pool, obs, state, done)
     kind, mission = np.asarray(new_obs["enemy_type"]), np.asarray(new_state.mission)
     d = np.asarray(done)
     assert (kind[~d] == -1).all() and (mission[~d] == -1).all()  # unfinished worlds kept
     np.testing.assert_array_equal(mission[d] % 3, kind[d])  # obs and world agree
+    keys = np.asarray(jax.random.key_data(new_state.key))
+    np.testing.assert_array_equal(keys[~d], np.asarray(jax.random.key_data(state.key))[~d])
+    assert len({tuple(k) for k in keys[d]}) == d.sum()  # each drawn world its own key
     freq = np.bincount(kind[d], minlength=3) / d.sum()
     np.testing.assert_allclose(freq, weights, atol=0.03)
 
