@@ -6,6 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from sims.noise import tick_uniform
 from train.algos.probes import Truncated
 from train.envs.batch import EnvBatch, evaluate_policy
 from train.envs.gymnax import GymnaxEnv, make_gymnax
@@ -100,22 +101,21 @@ def test_bad_spaces_are_refused_by_name():
 
 
 @pytest.mark.parametrize("typed", [False, True])
-def test_missions_drawn_from_one_pool_world_play_out_differently(typed):
-    # A pool world carries the key it was generated with and its mobs' per-tick noise comes
-    # from that key: the two missions below start from the same pool world and get the same
-    # commands, so only a fresh key per drawn world makes them differ.
-    env = (TypedWorlds(scenario="mob_rotation") if typed
-           else SimWorlds())
-    pool = env.make_pool(jax.random.key(0), 1)
-    obs, worlds = jax.vmap(env.reset)(jax.random.split(jax.random.key(1), 3))
+def test_missions_drawn_from_one_pool_world_draw_different_noise(typed):
+    # A pool world carries the key it was generated with, and the step draws its mobs' and
+    # arrows' noise as tick_uniform(world.key, world.tick): two missions started from the same
+    # pool world differ only if each drawn world gets a key of its own.
+    env = TypedWorlds(scenario="mob_rotation") if typed else SimWorlds()
+    made = env.make_pool(jax.random.key(0), 3)  # one world generation compiled, not two
+    obs, worlds = made.obs, made.state
+    pool = jax.tree.map(lambda a: a[:1], made)  # a pool of one world
+    before = np.asarray(jax.random.key_data(worlds.key))
     done = jnp.array([True, True, False])
     obs, worlds = jax.jit(env.reset_done)(jax.random.key(2), pool, obs, worlds, done)
     same_start = jax.tree.map(lambda a: np.asarray(a[0] == a[1]).all(), worlds.mobs)
     assert all(jax.tree.leaves(same_start))  # both are pool world 0
     keys = np.asarray(jax.random.key_data(worlds.key))
-    assert not np.array_equal(keys[0], keys[1])
-
-    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None)))
-    for _ in range(60):
-        obs, worlds, *_ = step(jax.random.split(jax.random.key(3), 3), worlds, env.command)
-    assert not np.allclose(np.asarray(worlds.mobs.pos[0]), np.asarray(worlds.mobs.pos[1]))
+    np.testing.assert_array_equal(keys[2], before[2])  # an unfinished world keeps its key
+    noise = [np.asarray(jax.vmap(lambda k, t=t: tick_uniform(k, jnp.int32(t), 4))(worlds.key))
+             for t in range(3)]
+    assert all(not np.allclose(u[0], u[1]) for u in noise)
