@@ -547,6 +547,13 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
     assert tried[0]["censored_steps"] == pytest.approx(((2 * 100 + 2 * 50) / 4
                                                         + (3 * 100 + 50) / 4) / 2)
     assert tried[1]["censored_steps"] == pytest.approx(400.0)
+    # a given evaluator (the table's, compiled once) is played instead of making one
+    given = fake_evaluator("tree", "env", 4, 50)
+    monkeypatch.setattr(exp4, "make_house_evaluator", None)
+    calls.clear()
+    again, _ = exp4.choose_temperature("tree", "env", params_at, 2, 4, key, 50, (1.0, 4.0),
+                                       evaluator=given)
+    assert again == 4.0 and len(calls) == 4
 
 
 
@@ -587,13 +594,22 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
               "roof": {"Movement": 2.0, "Targeting": 8.0}}
     validated, played, objectives = [], [], {}
 
-    def choose(tree, env, params_at, seeds, missions, key, max_steps, grid, objective):
+    built = []
+
+    def choose(tree, env, params_at, seeds, missions, key, max_steps, grid, objective,
+               evaluator):
+        assert evaluator == ("run", tree, env)  # the table's evaluator, compiled once
         validated.append(env)
         objectives[env] = objective
         return chosen[env], [{"temperature": chosen[env], "finished": 1.0,
                               "censored_steps": 10.0}]
 
-    def evaluate(tree, ticks, env, missions, key, max_steps, tally):
+    def make_evaluator(tree, env, missions, max_steps, tally):
+        built.append((tree, env))
+        return ("run", tree, env)
+
+    def play(run, ticks, key):
+        _, tree, env = run
         played.append((env, tree, ticks))
         return [_eval([1], [10], [31]) for _ in ticks]
 
@@ -601,11 +617,13 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
     monkeypatch.setattr(exp4, "tree_for", lambda name, trained, env, mode="predict": (name, {}))
     monkeypatch.setattr(exp4, "choose_temperature", choose)
     monkeypatch.setattr(exp4, "learned_params", lambda trained, i, mode, t: {"t": t})
-    monkeypatch.setattr(exp4, "evaluate_each", evaluate)
+    monkeypatch.setattr(exp4, "make_house_evaluator", make_evaluator)
+    monkeypatch.setattr(exp4, "play_each", play)
     monkeypatch.setattr(exp4, "phase_tally", lambda tree: None)
     trained = exp4.Trained(trainer=None, params={}, curves={}, steps=0, seconds=0.0)
     exp4.run_experiment(tmp_path, budget="tiny", trained=trained, progress=False)
     assert validated == ["walls", "roof"]
+    assert sorted(built) == sorted((t, h) for t in ("Manual", "Learned") for h in ("walls", "roof"))
     assert objectives == {"walls": "censored_steps", "roof": "finished"}  # each house's target
     learned = {env: ticks[0]["t"] for env, tree, ticks in played if tree == "Learned"}
     assert learned == chosen

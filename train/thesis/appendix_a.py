@@ -324,16 +324,16 @@ def evaluate_regime(run: RegimeRun, missions: int, key: jax.Array, max_steps: in
     env = worlds(HOUSE)
     tree = compile_nested(env, memory=run.regime == "together_option",
                           policies=dict(run.trainer.tree.policies))
+    evaluator = exp4.make_house_evaluator(tree, env, missions, int(max_steps), parent_choices)
     temperature, tried = None, []
     if mode == "predict":
         temperature = exp4.EVAL_TEMPERATURE
         if validation_key is not None:
             temperature, tried = exp4.choose_temperature(
                 tree, env, lambda i, t: evaluation_params(run.trainer, run.params, mode, t), 1,
-                missions, validation_key, max_steps)
+                missions, validation_key, max_steps, evaluator=evaluator)
     params = evaluation_params(run.trainer, run.params, mode, temperature)
-    result = exp4.evaluate(tree, params, env, missions, key, max_steps, tally=parent_choices)
-    return result, temperature, tried
+    return exp4.play_each(evaluator, [params], key)[0], temperature, tried
 
 
 def parent_choices(out: Any, obs: Any) -> jax.Array:

@@ -262,6 +262,8 @@ class HouseEval(NamedTuple):
 
 
 Tally = Callable[[Any, Any], jax.Array]
+Evaluator = Callable[[Any, jax.Array], tuple[jax.Array, ...]]
+"""`make_house_evaluator`'s `evaluate(params, key)`."""
 """`tally(tick_output, obs) -> (k,)` numbers of one world's tick, summed over a mission's
 live ticks by the evaluator (e.g. which child a learning control node chose)."""
 
@@ -374,7 +376,12 @@ def evaluate_each(tree: CompiledTree, params: SequenceT[Any], env: SimWorlds, n:
     compiled evaluator run seed after seed (as `train.nodes.seeds.evaluate_seeds` does for the
     fight experiments), so each seed's result is what evaluating it alone gives."""
     limit = int(env.time_limit if max_steps is None else max_steps)
-    run = make_house_evaluator(tree, env, n, limit, tally)
+    return play_each(make_house_evaluator(tree, env, n, limit, tally), params, key)
+
+
+def play_each(run: Evaluator, params: SequenceT[Any], key: jax.Array) -> list[HouseEval]:
+    """Each seed's tick parameters through one evaluator (`make_house_evaluator`) on its
+    missions drawn from `key`, seed after seed."""
     out = []
     for p in params:
         built, steps, placed, died, *counts = jax.device_get(run(p, key))
@@ -539,18 +546,21 @@ def choose_temperature(tree: CompiledTree, env: SimWorlds,
                        params_at: Callable[[int, Temperature], Any], seeds: int, missions: int,
                        key: jax.Array, max_steps: int,
                        candidates: SequenceT[Temperature] = EVAL_TEMPERATURES,
-                       objective: str = "finished") -> tuple[Temperature, list[dict[str, Any]]]:
+                       objective: str = "finished", evaluator: Evaluator | None = None
+                       ) -> tuple[Temperature, list[dict[str, Any]]]:
     """The evaluation temperature of a learned tree: each candidate (one temperature, or one
     per node) plays every seed (`params_at(seed, temperature)`: its tick parameters) on the
     same `missions` validation missions (`key`, not the table's); `best_temperature` picks by
-    `objective`. Returns it and one summary per candidate."""
+    `objective`. Returns it and one summary per candidate. `evaluator`: that tree's
+    `make_house_evaluator` over `missions` missions and `max_steps`, to share its compile
+    with the table's evaluation (default: one made here)."""
     if objective not in OBJECTIVES:
         raise ExperimentError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if not candidates:
         raise ExperimentError("temperatures: no candidates")
     for t in candidates:
         check_temperature(t, f"temperatures {tuple(candidates)!r}: each")
-    run = make_house_evaluator(tree, env, missions, int(max_steps))
+    run = evaluator or make_house_evaluator(tree, env, missions, int(max_steps))
     tried = []
     for t in candidates:
         t = dict(t) if isinstance(t, Mapping) else float(t)
@@ -728,18 +738,28 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         trained = train(budget, train_keys(seed, seeds), out / "logs", progress)
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
+    evaluators: dict[tuple[str, str], tuple[SimWorlds, CompiledTree, Any, Evaluator]] = {}
+
+    def evaluator(name: str, house: str) -> tuple[SimWorlds, CompiledTree, Any, Evaluator]:
+        # one compiled evaluation per tree and house, shared by validation and the table
+        if (name, house) not in evaluators:
+            env = worlds(house)
+            tree, params = tree_for(name, trained, env, budget.eval_mode)
+            evaluators[name, house] = env, tree, params, make_house_evaluator(
+                tree, env, missions, max_steps, phase_tally(tree))
+        return evaluators[name, house]
+
     temperatures: dict[str, Temperature] = {}
     if budget.eval_mode == "predict":
         validation = {}
         for house in houses:
             chosen = temperature
             if chosen is None:
-                env = worlds(house)
-                tree, _ = tree_for("Learned", trained, env)
+                env, tree, _, run = evaluator("Learned", house)
                 chosen, tried = choose_temperature(
                     tree, env, lambda i, t: learned_params(trained, i, "predict", t),
                     trained.seeds, missions, k_validate, max_steps, temperature_grid(),
-                    HOUSE_OBJECTIVES[house])
+                    HOUSE_OBJECTIVES[house], evaluator=run)
                 validation[house] = {"missions": missions, "objective": HOUSE_OBJECTIVES[house],
                                      "tried": tried}
                 print(f"validation ({house}): " + "; ".join(
@@ -753,18 +773,16 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         meta["eval_temperature"] = temperatures
     rows = []
     for house in houses:
-        env = worlds(house)
         for name in CONFIGURATIONS:
+            _, _, params, run = evaluator(name, house)
             if name == "Manual":
-                tree, params = tree_for(name, trained, env, budget.eval_mode)
                 tick = [params]
             else:
-                tree, _ = tree_for(name, trained, env, budget.eval_mode)
                 at = temperatures.get(house, EVAL_TEMPERATURE)
                 tick = [learned_params(trained, i, budget.eval_mode, at)
                         for i in range(trained.seeds)]
-            rows.append(house_row(name, house, evaluate_each(
-                tree, tick, env, missions, k_eval, max_steps, phase_tally(tree))))
+            rows.append(house_row(name, house, play_each(run, tick, k_eval)))
+            evaluators.pop((name, house))
             write_results(out, rows, meta, trained.curves)
             r = rows[-1]
             print(f"{name:>8} {house:>5}: finished {r['finished']:.2f} (per seed "
@@ -785,7 +803,8 @@ __all__ = [
     "learned_tree",
     "learned_params", "learning_setup", "on_marker", "make_house_evaluator", "manual_tree",
     "movement_node",
-    "place", "plan", "plot_steps", "run_experiment", "table_markdown", "targeting_node", "train",
+    "place", "plan", "play_each", "plot_steps", "run_experiment", "table_markdown",
+    "targeting_node", "train",
     "train_keys",
     "tree_for", "worlds", "write_results", "TRAIN_WORLDS",
 ]
