@@ -40,6 +40,12 @@ def env():
 
 
 @pytest.fixture(scope="module")
+def stepped(env):
+    """The walls worlds' reset and step, each compiled once for the tests that play them."""
+    return jax.jit(env.reset), jax.jit(env.step)
+
+
+@pytest.fixture(scope="module")
 def manual(env):
     tree = exp4.compile_house(exp4.manual_tree(), env)
     return tree, jax.jit(lambda state, obs: tree.tick({}, state, obs, jax.random.key(0)))
@@ -121,10 +127,11 @@ def test_places_at_the_target(env, manual):
     assert not bool(far.command["place"]) and bool(far.command["slow"])  # close: slowly
 
 
-def test_places_a_block_on_the_face_it_aims_at(env):
+def test_places_a_block_on_the_face_it_aims_at(stepped):
     """The simulator places the selected block against the aimed face: aim the learned Place's
     way (the face of `sims.house`) from the start of a real world and place."""
-    obs, world = env.reset(jax.random.key(3))
+    reset, step = stepped
+    obs, world = reset(jax.random.key(3))
     world = world.replace(agent=world.agent.replace(
         pos=jnp.asarray([10.5, float(obs["target_cell"][1]), 8.6], jnp.float32),
         inventory=world.agent.inventory.at[Item.PLANKS].set(5),
@@ -133,28 +140,29 @@ def test_places_a_block_on_the_face_it_aims_at(env):
     for _ in range(12):  # turn and pitch onto the face's centre
         cmd = make(turn=jnp.clip(obs["face_yaw"], -30, 30), pitch=jnp.clip(obs["face_pitch"],
                                                                              -30, 30))
-        obs, world, *_ = env.step(jax.random.key(0), world, cmd)
+        obs, world, *_ = step(jax.random.key(0), world, cmd)
     assert bool(obs["target_aimed"])
     left = int(obs["blocks_left"])
-    obs, world, *_ = env.step(jax.random.key(0), world, make(place=True))
+    obs, world, *_ = step(jax.random.key(0), world, make(place=True))
     assert int(obs["blocks_left"]) == left - 1
 
 
-def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(env):
+def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(stepped):
     """`house_oracle`'s Targeting rule, stepped on a real world as the test above steps it (the
-    same eager simulator ops), is aimed within ceil(|yaw| / 5) + ceil(|pitch| / 5) ticks."""
+    same compiled reset and step), is aimed within ceil(|yaw| / 5) + ceil(|pitch| / 5) ticks."""
+    reset, step = stepped
     import math
 
     from sims.commands import make, noop
     from train.thesis.house_oracle import oracle_targeting
     from train.thesis.spaces import TARGETING_TURN
 
-    obs, world = env.reset(jax.random.key(3))
+    obs, world = reset(jax.random.key(3))
     world = world.replace(agent=world.agent.replace(
         pos=jnp.asarray([10.5, float(obs["target_cell"][1]), 8.6], jnp.float32),
         inventory=world.agent.inventory.at[Item.PLANKS].set(5),
         selected=jnp.asarray(int(Item.PLANKS), world.agent.selected.dtype)))
-    obs, world, *_ = env.step(jax.random.key(0), world, make())
+    obs, world, *_ = step(jax.random.key(0), world, make())
     bound = math.ceil(abs(float(obs["face_yaw"])) / TARGETING_TURN) + math.ceil(
         abs(float(obs["face_pitch"])) / TARGETING_TURN)
     aim = oracle_targeting()
@@ -162,7 +170,7 @@ def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(env
         if bool(obs["target_aimed"]):
             break
         command = dict(noop(), **aim.fn(obs, _Board({})).command)
-        obs, world, *_ = env.step(jax.random.key(0), world, command)
+        obs, world, *_ = step(jax.random.key(0), world, command)
     assert bool(obs["target_aimed"]), (tick, float(obs["face_yaw"]), float(obs["face_pitch"]))
     assert tick <= bound
 
@@ -289,7 +297,7 @@ def test_the_learned_place_hands_over_near_the_stand_point_with_slack(env):
 def test_training_worlds_start_at_random_stages_of_the_house():
     staged = training_worlds("roof", max_logs=5)
     assert isinstance(staged, StagedHouseWorlds) and staged.time_limit < exp4.worlds().time_limit
-    pool = staged.make_pool(jax.random.key(0), 16)
+    pool = jax.jit(staged.make_pool, static_argnums=1)(jax.random.key(0), 16)  # one compile
     left = np.asarray(pool.obs["blocks_left"])
     logs = np.asarray(pool.obs["inventory"][:, Item.LOG])
     n = int(np.sum(np.asarray(staged.params.blueprint_cells) >= 0))
