@@ -26,6 +26,12 @@ def env():
     return exp4.worlds(appx.HOUSE)
 
 
+@pytest.fixture(scope="module")
+def reset(env):
+    """The house's reset, compiled once (op by op it costs as much as compiling it)."""
+    return jax.jit(env.reset)
+
+
 def _fixed(choice_key):
     def policy(params, obs_vec, mask, key):
         return jnp.asarray(params[choice_key], jnp.int32), {}
@@ -59,9 +65,9 @@ def _obs(obs, logs=0, planks=0, blocks_left=None):
     return out
 
 
-def test_children_report_progress(env, nested):
+def test_children_report_progress(reset, nested):
     tree, tick, index = nested
-    obs, _ = env.reset(jax.random.key(1))
+    obs, _ = reset(jax.random.key(1))
     left = int(obs["blocks_left"])
     status = lambda out, name: int(out.trace.status[index[name]])  # noqa: E731
     # Build with nothing held: it can neither place nor craft, so it fails (Table 9's -10)
@@ -82,8 +88,8 @@ def test_children_report_progress(env, nested):
     assert status(out, "Build (timed)") == int(SUCCESS)
 
 
-def test_movement_reward_heads_for_the_chosen_childs_goal(env):
-    obs, _ = env.reset(jax.random.key(2))
+def test_movement_reward_heads_for_the_chosen_childs_goal(reset):
+    obs, _ = reset(jax.random.key(2))
     after = dict(obs, agent_position=obs["agent_position"] + jnp.asarray([0.5, 0.0, 0.3]))
 
     def trace(choice):
