@@ -262,10 +262,11 @@ class HouseEval(NamedTuple):
 
 
 Tally = Callable[[Any, Any], jax.Array]
-Evaluator = Callable[[Any, jax.Array], tuple[jax.Array, ...]]
-"""`make_house_evaluator`'s `evaluate(params, key)`."""
 """`tally(tick_output, obs) -> (k,)` numbers of one world's tick, summed over a mission's
 live ticks by the evaluator (e.g. which child a learning control node chose)."""
+
+Evaluator = Callable[[Any, jax.Array], tuple[jax.Array, ...]]
+"""`make_house_evaluator`'s `evaluate(params, key)`."""
 
 
 PHASES = ("move for logs", "move to place", "aim", "mine")
@@ -746,7 +747,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
             env = worlds(house)
             tree, params = tree_for(name, trained, env, budget.eval_mode)
             evaluators[name, house] = env, tree, params, make_house_evaluator(
-                tree, env, missions, max_steps, phase_tally(tree))
+                tree, env, missions, int(max_steps), phase_tally(tree))
         return evaluators[name, house]
 
     temperatures: dict[str, Temperature] = {}
