@@ -150,12 +150,13 @@ def test_places_a_block_on_the_face_it_aims_at(stepped):
 def test_oracle_targeting_aims_onto_a_real_face_in_the_ticks_its_turn_allows(stepped):
     """`house_oracle`'s Targeting rule, stepped on a real world as the test above steps it (the
     same compiled reset and step), is aimed within ceil(|yaw| / 5) + ceil(|pitch| / 5) ticks."""
-    reset, step = stepped
     import math
 
     from sims.commands import make, noop
     from train.thesis.house_oracle import oracle_targeting
     from train.thesis.spaces import TARGETING_TURN
+
+    reset, step = stepped
 
     obs, world = reset(jax.random.key(3))
     world = world.replace(agent=world.agent.replace(
