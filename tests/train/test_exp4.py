@@ -529,14 +529,13 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
             return built, np.full(n, 100 * t), np.zeros(n), np.zeros(n, bool)
         return run
 
-    monkeypatch.setattr(exp4, "make_house_evaluator", fake_evaluator)
+    run = fake_evaluator("tree", "env", 4, 50)
     key = jax.random.key(3)
 
     def params_at(seed, temperature):
         return {"seed": seed, "temperature": temperature}
 
-    chosen, tried = exp4.choose_temperature("tree", "env", params_at, 2, 4, key, 50,
-                                            (1.0, 4.0, 2.0))
+    chosen, tried = exp4.choose_temperature(run, params_at, 2, key, 50, (1.0, 4.0, 2.0))
     assert chosen == 4.0
     k = int(jax.random.key_data(key).sum())
     assert calls == [(s, t, k, 4, 50) for t in (1.0, 4.0, 2.0) for s in (0, 1)]
@@ -544,25 +543,18 @@ def test_choose_temperature_plays_each_candidate_and_seed_on_the_validation_miss
     assert tried[0]["per_seed_finished"] == [0.5, 0.75] and tried[0]["finished"] == 0.625
     assert tried[1]["finished"] == 1.0 and tried[2]["steps"] == 200.0
     with pytest.raises(Exception, match="temperatures"):
-        exp4.choose_temperature("tree", "env", params_at, 2, 4, key, 50, (1.0, -2.0))
+        exp4.choose_temperature(run, params_at, 2, key, 50, (1.0, -2.0))
     # per-node candidates, ranked by steps with an unfinished mission counted at the limit
     calls.clear()
     grid = ({"m": 1.0}, {"m": 4.0})
     chosen, tried = exp4.choose_temperature(
-        "tree", "env", lambda s, t: {"seed": s, "temperature": t["m"]}, 2, 4, key, 50, grid,
+        run, lambda s, t: {"seed": s, "temperature": t["m"]}, 2, key, 50, grid,
         "censored_steps")
     assert chosen == {"m": 1.0} and [r["temperature"] for r in tried] == list(grid)
     # T=1: seed 0 finishes 2 of 4 at 100 steps, seed 1 3 of 4; the others count 50 each
     assert tried[0]["censored_steps"] == pytest.approx(((2 * 100 + 2 * 50) / 4
                                                         + (3 * 100 + 50) / 4) / 2)
     assert tried[1]["censored_steps"] == pytest.approx(400.0)
-    # a given evaluator (the table's, compiled once) is played instead of making one
-    given = fake_evaluator("tree", "env", 4, 50)
-    monkeypatch.setattr(exp4, "make_house_evaluator", None)
-    calls.clear()
-    again, _ = exp4.choose_temperature("tree", "env", params_at, 2, 4, key, 50, (1.0, 4.0),
-                                       evaluator=given)
-    assert again == 4.0 and len(calls) == 4
 
 
 
@@ -605,9 +597,9 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
 
     built = []
 
-    def choose(tree, env, params_at, seeds, missions, key, max_steps, grid, objective,
-               evaluator):
-        assert evaluator == ("run", tree, env)  # the table's evaluator, compiled once
+    def choose(run, params_at, seeds, key, max_steps, grid, objective):
+        _, tree, env = run  # the table's evaluator, compiled once
+        assert tree == "Learned"
         validated.append(env)
         objectives[env] = objective
         return chosen[env], [{"temperature": chosen[env], "finished": 1.0,

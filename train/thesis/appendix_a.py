@@ -330,8 +330,8 @@ def evaluate_regime(run: RegimeRun, missions: int, key: jax.Array, max_steps: in
         temperature = exp4.EVAL_TEMPERATURE
         if validation_key is not None:
             temperature, tried = exp4.choose_temperature(
-                tree, env, lambda i, t: evaluation_params(run.trainer, run.params, mode, t), 1,
-                missions, validation_key, max_steps, evaluator=evaluator)
+                evaluator, lambda i, t: evaluation_params(run.trainer, run.params, mode, t), 1,
+                validation_key, max_steps)
     params = evaluation_params(run.trainer, run.params, mode, temperature)
     return exp4.play_each(evaluator, [params], key)[0], temperature, tried
 

@@ -543,25 +543,21 @@ def temperature_grid(per_node: Mapping[str, SequenceT[float]] = NODE_TEMPERATURE
 OBJECTIVES = ("finished", "censored_steps")
 
 
-def choose_temperature(tree: CompiledTree, env: SimWorlds,
-                       params_at: Callable[[int, Temperature], Any], seeds: int, missions: int,
+def choose_temperature(run: Evaluator, params_at: Callable[[int, Temperature], Any], seeds: int,
                        key: jax.Array, max_steps: int,
                        candidates: SequenceT[Temperature] = EVAL_TEMPERATURES,
-                       objective: str = "finished", evaluator: Evaluator | None = None
-                       ) -> tuple[Temperature, list[dict[str, Any]]]:
+                       objective: str = "finished") -> tuple[Temperature, list[dict[str, Any]]]:
     """The evaluation temperature of a learned tree: each candidate (one temperature, or one
-    per node) plays every seed (`params_at(seed, temperature)`: its tick parameters) on the
-    same `missions` validation missions (`key`, not the table's); `best_temperature` picks by
-    `objective`. Returns it and one summary per candidate. `evaluator`: that tree's
-    `make_house_evaluator` over `missions` missions and `max_steps`, to share its compile
-    with the table's evaluation (default: one made here)."""
+    per node) plays every seed (`params_at(seed, temperature)`: its tick parameters) through
+    `run`, the tree's `make_house_evaluator` (the table's, so the two share one compile), on
+    the validation missions of `key` (not the table's), censored at `max_steps`;
+    `best_temperature` picks by `objective`. Returns it and one summary per candidate."""
     if objective not in OBJECTIVES:
         raise ExperimentError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if not candidates:
         raise ExperimentError("temperatures: no candidates")
     for t in candidates:
         check_temperature(t, f"temperatures {tuple(candidates)!r}: each")
-    run = evaluator or make_house_evaluator(tree, env, missions, int(max_steps))
     tried = []
     for t in candidates:
         t = dict(t) if isinstance(t, Mapping) else float(t)
@@ -756,11 +752,11 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         for house in houses:
             chosen = temperature
             if chosen is None:
-                env, tree, _, run = evaluator("Learned", house)
+                _, _, _, run = evaluator("Learned", house)
                 chosen, tried = choose_temperature(
-                    tree, env, lambda i, t: learned_params(trained, i, "predict", t),
-                    trained.seeds, missions, k_validate, max_steps, temperature_grid(),
-                    HOUSE_OBJECTIVES[house], evaluator=run)
+                    run, lambda i, t: learned_params(trained, i, "predict", t),
+                    trained.seeds, k_validate, max_steps, temperature_grid(),
+                    HOUSE_OBJECTIVES[house])
                 validation[house] = {"missions": missions, "objective": HOUSE_OBJECTIVES[house],
                                      "tried": tried}
                 print(f"validation ({house}): " + "; ".join(
