@@ -40,6 +40,8 @@ def _budget(args: argparse.Namespace, default: str, named: Any = None) -> Any:
         changes["eval_episodes"] = args.episodes
     if getattr(args, "eval_mode", None) is not None:
         changes["eval_mode"] = args.eval_mode
+    if getattr(args, "validate", None) is not None:
+        changes["validation_episodes"] = args.validate
     return replace_budget((named or budget_of)(name), **changes)
 
 
@@ -367,6 +369,10 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--eval-mode", choices=("predict", "as_trained", "greedy"), default=None,
                    help="how learned nodes act in evaluation (default predict: softmax "
                    "of Q / policy sampling, see Budget.eval_mode)")
+    p.add_argument("--validate", type=int, default=None, metavar="N",
+                   help="play N validation missions at points of the run's second half and "
+                   "keep each seed's best parameters (0: keep the last; see "
+                   "Budget.validation_episodes)")
     p.add_argument("--sim-defaults", action="store_true",
                    help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

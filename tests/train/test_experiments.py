@@ -103,6 +103,25 @@ def test_evaluation_params_say_how_each_node_acts():
         ex.evaluation_params(trainer, params, "predict", {"Fight": -1.0})
 
 
+def test_fight_validation_scores_each_seed_as_the_table_evaluates_it_on_other_missions():
+    from train.nodes.seeds import stack_seeds
+    from train.nodes.trainer import make_tree_trainer
+
+    assert ex.fight_validation(budget_of("tiny"), jax.random.key(0)) is None  # 0 missions
+    budget = replace_budget("tiny", validation_episodes=3)
+    trainer = make_tree_trainer(ex.learning_setup(ex.configuration("DQN 5 obs"), budget))
+    params = stack_seeds([trainer.init_params(jax.random.key(s)) for s in (0, 1)])
+    eval_key = jax.random.key(4)
+    validation = ex.fight_validation(budget, eval_key)
+    assert validation.schedule == budget.validation_schedule()
+    scores = validation.make_score(trainer)(params)
+    missions = jax.random.fold_in(eval_key, ex.VALIDATION_STREAM)
+    played = ex.evaluate_policies(trainer, params, 3, missions, budget.eval_mode)
+    np.testing.assert_allclose(scores, [e.reward.mean() for e in played], rtol=1e-6)
+    test = ex.evaluate_policies(trainer, params, 3, eval_key, budget.eval_mode)
+    assert not np.allclose([e.reward for e in test], [e.reward for e in played])
+
+
 def test_experiments_2_and_3_evaluate_at_experiment_1s_temperature():
     """One rule reads every fighting experiment's DQN Q-values: a softmax at one tick of
     Table 2's reward (Experiment 1's), not SB2's one reward unit."""

@@ -10,6 +10,7 @@ streams the per-update metrics to tqdm, CSV and TensorBoard, and checkpoints eve
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +67,7 @@ def run_training(
     resume: bool = False,
     checkpoint_every: int = 1,
     mesh: Any = None,
+    after_chunk: Callable[[Any, int], None] | None = None,
 ) -> tuple[Any, dict[str, np.ndarray]]:
     """Train `trainer` for `total_updates` updates (default: its whole run) from `key`.
 
@@ -81,6 +83,9 @@ def run_training(
     `training_mesh` block; always in a multi-process run) the worlds are split over its
     devices, only process 0 writes logs and checkpoints, every process resumes from the
     checkpoint, and the returned state is gathered onto every host.
+
+    `after_chunk(state, updates_done)` is called after every good chunk, before its checkpoint
+    (e.g. `train.nodes.validation.BestParams`, which scores the parameters on held-out missions).
     """
     config = trainer.config
     chunk = int(config.updates_per_call)
@@ -175,6 +180,8 @@ def run_training(
                 {"update": np.arange(done + 1, done + chunk + 1, dtype=np.float64), **columns}
             )
             state, done, chunks_run = new_state, done + chunk, chunks_run + 1
+            if after_chunk is not None:
+                after_chunk(state, done)
             if ckpt is not None and (chunks_run % checkpoint_every == 0 or done == total):
                 host = state if runner is None else runner.gather(state)  # all processes
                 if main:

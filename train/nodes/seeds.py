@@ -30,6 +30,7 @@ from train.io.run import run_training
 from train.nodes.evaluate import EvalResult, make_evaluator
 from train.nodes.rewards import RewardFn
 from train.nodes.trainer import TreeLearningSetup, TreeTrainer, prepare_run
+from train.nodes.validation import BEST_NAME, BestParams, Validation, ValidationRecord
 
 SEED_PREFIX = "seed"
 """Per-seed metric columns are named "<prefix>/seed<i>/<metric>"."""
@@ -164,12 +165,19 @@ def split_history(history: Mapping[str, np.ndarray], seeds: int, prefix: str = "
 class SeedsResult(NamedTuple):
     """What `train_seeds` returns: parameters and final state with a leading seed axis, each
     seed's history (as `train_tree` names its columns) and the one-seed trainer (its `tree`,
-    `act_params`, learners)."""
+    `act_params`, learners). With a validation, `params` are each seed's best-validated
+    parameters, `final_params` those it ended with and `validation` the scores."""
 
     params: dict[str, Any]
     state: Any
     histories: list[dict[str, np.ndarray]]
     trainer: TreeTrainer
+    validation: ValidationRecord | None = None
+
+    @property
+    def final_params(self) -> dict[str, Any]:
+        """Every seed's parameters at the end of the run (`params` without a validation)."""
+        return self.state.params
 
     @property
     def seeds(self) -> int:
@@ -191,19 +199,34 @@ def train_seeds(
     checkpoint_every: int = 1,
     stop_after: int | None = None,
     devices: Any = None,
+    validation: Validation | None = None,
 ) -> SeedsResult:
     """`train.nodes.trainer.train_tree` for every seed key of `keys` (shape (seeds,)) at once:
     one jitted update trains them all. The arguments are `train_tree`'s; the checkpoint under
     `checkpoint_dir` holds every seed (resume continues them all exactly), the metrics CSV
     under `log_dir` has every seed's columns ("tree/seed<i>/..."); `devices` as `train_tree`'s
-    (the worlds of every seed split over them)."""
+    (the worlds of every seed split over them). With `validation`
+    (`train.nodes.validation`), each seed's parameters are scored at the scheduled chunks and
+    its best are returned as `params` (kept beside the checkpoint, so a resumed run selects as
+    an uncut one)."""
     seeds = num_seeds(keys)
     trainer, updates = prepare_run(setup, total_steps, stop_after, "train_seeds")
     wrapped = SeedTrainer(trainer, seeds)
+    best = None
+    if validation is not None:
+        path = None if checkpoint_dir is None else Path(checkpoint_dir) / BEST_NAME
+        best = BestParams(validation.make_score(trainer), validation.schedule,
+                          trainer.config.updates_per_call, trainer.num_updates, seeds, path)
+        if resume:
+            best.resume(jax.eval_shape(wrapped.init, keys).params)
     state, history = run_training(wrapped, keys, updates, checkpoint_dir, log_dir, progress,
-                                  resume, checkpoint_every, mesh=devices)
+                                  resume, checkpoint_every, mesh=devices, after_chunk=best)
     histories = split_history(history, seeds, wrapped.metric_prefix)
-    return SeedsResult(state.params, state, histories, trainer)
+    if best is None or best.params is None:
+        return SeedsResult(state.params, state, histories, trainer,
+                           None if best is None else best.record())
+    params = jax.tree.map(jax.numpy.asarray, best.params)
+    return SeedsResult(params, state, histories, trainer, best.record())
 
 
 def evaluate_seeds(tree: Any, tick_params: Any, env: Any, reward_fn: RewardFn,

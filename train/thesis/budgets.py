@@ -9,6 +9,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from train.nodes.trainer import TreeConfig
+from train.nodes.validation import ValidationError, ValidationSchedule
 
 EVAL_MODES = ("predict", "as_trained", "greedy")
 
@@ -32,6 +33,11 @@ class Budget:
     "as_trained" (DQN epsilon-greedy at its final epsilon, PPO sampling) or "greedy" (argmax; a
     deterministic policy can lock into a state it never leaves, and a 5 obs DQN policy does
     here: see README).
+
+    `validation_episodes` > 0 also plays that many validation missions (their own key) after
+    every `validation_every`-th chunk of the run's last `1 - validation_start`, and each seed
+    keeps the parameters that scored best there (`train.nodes.validation`); 0 keeps the
+    parameters the run ends with.
     """
 
     total_steps: int = 2_000_000
@@ -42,15 +48,28 @@ class Budget:
     eval_episodes: int = 50
     pool_size: int = 256
     eval_mode: str = "predict"
+    validation_episodes: int = 0
+    validation_every: int = 4
+    validation_start: float = 0.5
 
     def __post_init__(self) -> None:
         for f in ("total_steps", "num_worlds", "dqn_rollout_steps", "ppo_rollout_steps",
                   "updates_per_call", "eval_episodes", "pool_size"):
             if int(getattr(self, f)) < 1:
                 raise ExperimentError(f"Budget.{f} must be >= 1, got {getattr(self, f)}")
+        if int(self.validation_episodes) < 0:
+            raise ExperimentError(f"Budget.validation_episodes must be >= 0, got "
+                                  f"{self.validation_episodes}")
+        try:
+            self.validation_schedule()
+        except ValidationError as e:
+            raise ExperimentError(f"Budget: {e}") from None
         if self.eval_mode not in EVAL_MODES:
             raise ExperimentError(f"Budget.eval_mode must be one of {EVAL_MODES}, got "
                                   f"{self.eval_mode!r}")
+
+    def validation_schedule(self) -> ValidationSchedule:
+        return ValidationSchedule(self.validation_every, self.validation_start)
 
     def tree_config(self, kind: str) -> TreeConfig:
         """The tree run's settings for a DQN or PPO node, total steps rounded down to whole

@@ -46,7 +46,7 @@ from train.algos.dqn import DQNConfig
 from train.algos.ppo import PPOConfig
 from train.envs.worlds import SimWorlds
 from train.io.checkpoint import read_checkpoint_info, save_params
-from train.nodes.evaluate import EvalResult, evaluate_tree
+from train.nodes.evaluate import EvalResult, evaluate_tree, make_evaluator
 from train.nodes.learners import NodeLearner
 from train.nodes.seeds import (
     evaluate_seeds,
@@ -54,6 +54,7 @@ from train.nodes.seeds import (
     seed_keys,
     seed_path,
     split_keys,
+    take_seed,
     train_seeds,
 )
 from train.nodes.trainer import (
@@ -63,6 +64,7 @@ from train.nodes.trainer import (
     make_tree_trainer,
     node_meta,
 )
+from train.nodes.validation import Validation, ValidationRecord
 from train.thesis import report
 from train.thesis.arenas import EXP1_OVERRIDES, exp1_worlds
 from train.thesis.budgets import EVAL_MODES, Budget, ExperimentError, budget_of
@@ -334,11 +336,12 @@ class ConfigurationResult:
     trainer: TreeTrainer | None = None
     seeds: int = 1
     all_params: Any = None
+    validation: dict[str, Any] | None = None
 
     def row(self) -> dict[str, Any]:
         """The table.json row."""
         return report.fight_row(self.config, self.evaluation, self.training_steps,
-                                self.train_seconds, self.seeds)
+                                self.train_seconds, self.seeds, self.validation)
 
 
 def evaluate_fixed(config: Configuration, worlds: SimWorlds, n_episodes: int, key: jax.Array
@@ -385,7 +388,8 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
     k_train, k_eval = keys[:, 0], keys[0, 1]
     log_dir = None if out_dir is None else Path(out_dir) / "logs" / config.slug
     start = time.perf_counter()
-    result = train_seeds(setup, k_train, log_dir=log_dir, progress=progress)
+    result = train_seeds(setup, k_train, log_dir=log_dir, progress=progress,
+                         validation=fight_validation(budget, k_eval))
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
     evaluations = evaluate_policies(result.trainer, result.params, budget.eval_episodes,
@@ -399,7 +403,48 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
     return ConfigurationResult(config, pool_evaluations(evaluations),
                                int(result.state.env_steps[0]), seconds,
                                seeds_curve(result.histories), result.seed_params(0),
-                               result.trainer, result.seeds, result.params)
+                               result.trainer, result.seeds, result.params,
+                               validation_json(result.validation, budget,
+                                               result.trainer.config.steps_per_update))
+
+
+VALIDATION_STREAM = 1
+"""Validation missions are drawn from `fold_in(evaluation key, VALIDATION_STREAM)`: never the
+test missions, and the training and test keys stay what they are without validation."""
+
+
+def fight_validation(budget: Budget, eval_key: jax.Array, missions: int | None = None,
+                     reset: Any = None) -> Validation | None:
+    """The validation of a fighting row (`Budget.validation_episodes` missions, or `missions`,
+    reset by `reset`), scored by the mean of Table 2's reward with the nodes acting as in the
+    table's evaluation; None when the budget validates nothing."""
+    if not budget.validation_episodes:
+        return None
+    n = int(missions or budget.validation_episodes)
+    key = jax.random.fold_in(eval_key, VALIDATION_STREAM)
+
+    def make_score(trainer: TreeTrainer) -> Callable[[Any], np.ndarray]:
+        evaluate = make_evaluator(trainer.tree, trainer.setup.env, fight_reward, n, reset=reset)
+
+        def score(params: Mapping[str, Any]) -> np.ndarray:
+            tick = jax.vmap(lambda p: evaluation_params(trainer, p, budget.eval_mode,
+                                                        EXP1_TEMPERATURE))(params)
+            seeds = int(jax.tree.leaves(tick)[0].shape[0])
+            return np.array([float(np.mean(evaluate(take_seed(tick, i), key)[0]))
+                             for i in range(seeds)])
+        return score
+
+    return Validation(make_score, budget.validation_schedule())
+
+
+def validation_json(record: ValidationRecord | None, budget: Budget, steps_per_update: int
+                    ) -> dict[str, Any] | None:
+    """A row's validations for table.json: missions, updates (and their world ticks), the
+    scores (validations, seeds) and the update each seed's evaluated parameters come from."""
+    if record is None:
+        return None
+    return {"missions": int(budget.validation_episodes),
+            "env_steps": (record.updates * int(steps_per_update)).tolist(), **record.to_json()}
 
 
 def check_temperature(temperature: float | Mapping[str, float],
@@ -582,7 +627,7 @@ __all__ = [
     "THESIS_MEAN_REWARD", "Configuration", "ConfigurationResult", "configuration",
     "as_seed_keys", "check_temperature", "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed",
     "evaluate_policies", "evaluate_policy", "evaluation_params", "experiment_configurations",
-    "experiment_keys", "figure13", "learning_setup",
+    "experiment_keys", "fight_validation", "validation_json", "figure13", "learning_setup",
     "learning_tree", "load_policy", "manual_tree", "mission_curve", "ppo_algorithm",
     "replay_gradient_steps",
     "run_configurations", "run_experiment", "save_policy", "seeds_curve",

@@ -63,6 +63,30 @@ def seeds_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def validation_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Per row that validated during training: its missions, when it validated and which
+    update each seed's evaluated parameters come from (`train.nodes.validation`)."""
+    with_val = [r for r in rows if r.get("validation")]
+    if not with_val:
+        return ""
+    lines = ["", "**Parameters picked on validation missions** (each seed's best validation; "
+             "the table plays them on the test missions)", "",
+             "| Configuration | Validation missions | Validated after updates | "
+             "Picked update per seed | Validation score per seed (picked) |",
+             "|---|---|---|---|---|"]
+    for r in with_val:
+        v = r["validation"]
+        scores = np.asarray(v["scores"], np.float64)
+        picked = [int(np.flatnonzero(np.asarray(v["updates"]) == u)[0])
+                  for u in v["chosen_updates"]]
+        cells = [str(r["configuration"]), str(v["missions"]),
+                 ", ".join(str(u) for u in v["updates"]),
+                 ", ".join(str(u) for u in v["chosen_updates"]),
+                 ", ".join(f"{scores[k, i]:.1f}" for i, k in enumerate(picked))]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _interval_text(iv: Mapping[str, float]) -> str:
     return f"{iv['mean']:.2f} [{iv['low']:.2f}, {iv['high']:.2f}]"
 
@@ -93,7 +117,7 @@ def ordering_markdown(rows: Sequence[Mapping[str, Any]],
 def plot_curves(results: Sequence[Any], path: Path, window: int = 20) -> Path | None:
     """Figure 16: mission return during training against world ticks, one line per learned
     configuration (DQN and PPO in two panels); a row of several seeds is their mean with the
-    band from the lowest to the highest seed."""
+    band from the lowest to the highest seed. Dots: a row's validations (mean over seeds)."""
     learned = [r for r in results if r.curve.get("env_steps")]
     if not learned:
         return None
@@ -106,6 +130,11 @@ def plot_curves(results: Sequence[Any], path: Path, window: int = 20) -> Path | 
                 continue
             plot_learning_curve(np.asarray(r.curve["env_steps"]), curve_returns(r.curve),
                                 ax=panel, label=r.config.name, window=window)
+            validation = r.row().get("validation")
+            if validation:
+                line = panel.get_lines()[-1]
+                panel.plot(validation["env_steps"], np.mean(validation["scores"], axis=1), "o",
+                           color=line.get_color(), markersize=4)
         panel.set_title(f"{kind.upper()} nodes: mission return while training")
         panel.set_xlabel("world ticks (all worlds)")
         if panel.get_legend_handles_labels()[0]:
@@ -180,9 +209,10 @@ def plot_intervals(rows: Sequence[Mapping[str, Any]], metric: str, path: Path) -
 def plot_stored_curves(rows: Sequence[Mapping[str, Any]], curves: Mapping[str, Any],
                        path: Path) -> Path | None:
     """`plot_curves` from a results folder's table.json rows and curves.json (no runs)."""
-    kinds = {r["configuration"]: r.get("kind") for r in rows}
-    results = [SimpleNamespace(config=SimpleNamespace(name=n, kind=kinds.get(n)), curve=c)
-               for n, c in curves.items() if n in kinds]
+    by_name = {r["configuration"]: r for r in rows}
+    results = [SimpleNamespace(config=SimpleNamespace(name=n, kind=by_name[n].get("kind")),
+                               curve=c, row=lambda r=by_name[n]: r)
+               for n, c in curves.items() if n in by_name]
     return plot_curves(results, path)
 
 
@@ -190,7 +220,8 @@ def table_json_markdown(table: Mapping[str, Any]) -> str:
     """A table.json (its rows and conclusions) as table.md's tables, without the missions."""
     rows = table["rows"]
     return (table_markdown(rows, f"{table.get('experiment')}: evaluation over missions")
-            + seeds_markdown(rows) + conclusions_markdown(table.get("conclusions", [])))
+            + seeds_markdown(rows) + validation_markdown(rows)
+            + conclusions_markdown(table.get("conclusions", [])))
 
 
 def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) -> dict[str, Path]:
@@ -228,19 +259,23 @@ def write_results(out: Path, results: Sequence[Any], meta: Mapping[str, Any]) ->
 
 
 def fight_row(config: Any, evaluation: EvalResult, training_steps: int = 0,
-              train_seconds: float = 0.0, seeds: int = 1) -> dict[str, Any]:
+              train_seconds: float = 0.0, seeds: int = 1,
+              validation: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """table.json's row of a fighting configuration (Experiments 1-3): its settings, the
     evaluation's summary over all missions of all `seeds` (pooled seed-major), training ticks
-    and time, missions won, and per seed and with intervals (`train.thesis.stats`)."""
+    and time, missions won, and per seed and with intervals (`train.thesis.stats`); with
+    `validation` (`exp1.validation_json`), how each seed's evaluated parameters were picked."""
     manual = config.kind == "manual"
     won = evaluation.terminated & (evaluation.health > 0)
+    extra = {} if validation is None else {"validation": dict(validation)}
     return {"configuration": config.name, "kind": config.kind,
             "observation": None if manual else config.observation,
             "actions": None if manual else config.actions,
             **evaluation.summary(), "training_steps": int(training_steps),
             "train_seconds": round(float(train_seconds), 1),
             "kills": int(np.sum(won)),
-            **stats.row_statistics({m: getattr(evaluation, m) for m in METRICS}, won, seeds)}
+            **stats.row_statistics({m: getattr(evaluation, m) for m in METRICS}, won, seeds),
+            **extra}
 
 
 def results_markdown(command: str, folders: Mapping[str, Path]) -> str:
@@ -341,4 +376,5 @@ def resumed(out: Path, meta: Mapping[str, Any], names: Sequence[str], resume: bo
 __all__ = ["METRICS", "RESUME_IGNORES", "StoredResult", "curve_returns", "fight_row",
            "finished_rows", "merge_curves", "ordering_markdown", "plot_boxes", "plot_curves",
            "plot_intervals", "plot_stored_curves", "table_json_markdown",
-           "results_markdown", "resumed", "seeds_markdown", "table_markdown", "write_results"]
+           "results_markdown", "resumed", "seeds_markdown", "table_markdown", "validation_markdown",
+           "write_results"]

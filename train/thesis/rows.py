@@ -36,7 +36,9 @@ from train.thesis.exp1 import (
     as_seed_keys,
     dqn_algorithm,
     evaluation_params,
+    fight_validation,
     seeds_curve,
+    validation_json,
 )
 from train.thesis.leaves import ENEMY_TYPES, compile_fight_tree
 from train.thesis.rewards import fight_reward
@@ -106,6 +108,7 @@ class TreeResult:
     note: str = ""
     seeds: int = 1
     all_params: Any = None
+    validation: dict[str, Any] | None = None
 
     def seed(self, index: int) -> TreeResult:
         """Seed `index` of this row alone (its missions, types and parameters)."""
@@ -130,7 +133,7 @@ class TreeResult:
 
     def row(self) -> dict[str, Any]:
         row = report.fight_row(self.config, self.evaluation, self.training_steps,
-                               self.train_seconds, self.seeds)
+                               self.train_seconds, self.seeds, self.validation)
         if self.types is not None:
             row["per_type"] = self.per_type()
         if self.note:
@@ -261,18 +264,28 @@ def train_row(config: TreeConfiguration, worlds, budget: Budget, key, out: Path 
     s = setup(config.build(), worlds, config.nodes, budget, training)
     keys = split_keys(as_seed_keys(key), 2)
     k_train, k_eval = keys[:, 0], keys[0, 1]
+    if typed:
+        n_types = int(worlds.static.n_mob_types)
+        validation = fight_validation(budget, k_eval, budget.validation_episodes * n_types,
+                                      rotation_reset(worlds))
+    else:
+        validation = fight_validation(budget, k_eval)
     start = time.perf_counter()
     result = train_seeds(s, k_train, progress=progress,
-                         log_dir=None if out is None else out / "logs" / config.slug)
+                         log_dir=None if out is None else out / "logs" / config.slug,
+                         validation=validation)
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
     ev, types = evaluate_all(result.trainer, result.params, worlds, budget.eval_episodes,
                              k_eval, typed, budget.eval_mode)
     for i in range(result.seeds):
         save_policies(out, config, result.trainer, result.seed_params(i), i)
+    validation = validation_json(result.validation, budget,
+                                 result.trainer.config.steps_per_update)
     return TreeResult(config, ev, int(result.state.env_steps[0]), seconds,
                       seeds_curve(result.histories), result.seed_params(0), types,
-                      seeds=result.seeds, all_params=result.params), result.trainer
+                      seeds=result.seeds, all_params=result.params,
+                      validation=validation), result.trainer
 
 
 def fixed_row(config: TreeConfiguration, worlds, n: int, key, typed: bool) -> TreeResult:

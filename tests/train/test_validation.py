@@ -1,0 +1,164 @@
+"""Validation during training (train.nodes.validation): the schedule, each seed keeping the
+parameters of its best validation, and `train_seeds` returning exactly the parameters the run
+had after the update each seed's best validation came after (also across a resume)."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from train.algos.dqn import DQNConfig
+from train.nodes import probes as tp
+from train.nodes import seeds as sd
+from train.nodes import validation as va
+from train.nodes.learners import NodeLearner
+from train.nodes.trainer import TreeConfig, TreeLearningSetup
+from train.thesis.budgets import Budget, ExperimentError
+
+DQN = DQNConfig(widths=(8,), learning_rate=3e-3, batch_size=32, gradient_steps=2,
+                learning_starts=16, target_update_interval=64, exploration_fraction=0.5)
+# 3 chunks of 2 updates
+CONFIG = TreeConfig(num_worlds=8, rollout_steps=4, total_steps=8 * 4 * 6, updates_per_call=2,
+                    pool_size=8)
+SEEDS = (5, 6)
+
+
+def _setup() -> TreeLearningSetup:
+    return TreeLearningSetup(tp.two_node_tree("A", "B"), tp.side_world(6),
+                             {"A": NodeLearner(DQN, tp.hit_reward),
+                              "B": NodeLearner(DQN, tp.hit_reward)}, CONFIG,
+                             mission_reward=tp.hit_reward)
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def test_schedule_counts_back_from_the_last_chunk():
+    assert va.ValidationSchedule(every=4, start=0.5).chunks(32) == (16, 20, 24, 28, 32)
+    assert va.ValidationSchedule(every=3, start=0.5).chunks(10) == (7, 10)
+    assert va.ValidationSchedule(every=1, start=0.0).chunks(3) == (1, 2, 3)
+    assert va.ValidationSchedule(every=8, start=0.9).chunks(4) == (4,)  # the last, always
+    for bad in ({"every": 0}, {"every": 1.5}, {"start": 1.5}, {"start": -0.1}):
+        with pytest.raises(va.ValidationError, match=next(iter(bad))):
+            va.ValidationSchedule(**bad)
+    with pytest.raises(ExperimentError, match="every"):
+        Budget(validation_every=0)
+    with pytest.raises(ExperimentError, match="validation_episodes"):
+        Budget(validation_episodes=-1)
+
+
+class _State:
+    def __init__(self, w):
+        self.params = {"w": np.asarray(w, np.float32)}
+
+
+def test_each_seed_keeps_its_best_a_tie_goes_to_the_later_and_nan_never_wins(tmp_path):
+    scores = iter([[1.0, np.nan, 2.0], [3.0, np.nan, 2.0], [2.0, 5.0, np.nan]])
+    best = va.BestParams(lambda params: next(scores), va.ValidationSchedule(1, 0.0), 2, 6, 3,
+                         tmp_path / "best.jbt")
+    for done in range(1, 7):  # validations after updates 2, 4 and 6
+        best(_State(np.full((3, 2), done)), done)
+    np.testing.assert_array_equal(best.params["w"][:, 0], [4, 6, 4])
+    record = best.record()
+    np.testing.assert_array_equal(record.updates, [2, 4, 6])
+    np.testing.assert_array_equal(record.chosen_updates, [4, 6, 4])
+    np.testing.assert_allclose(record.scores[:, 0], [1, 3, 2])
+    np.testing.assert_allclose(best.best_scores(), [3, 5, 2])
+    # what was written after the last validation reads back the same
+    again = va.BestParams(lambda p: None, va.ValidationSchedule(1, 0.0), 2, 6, 3,
+                          tmp_path / "best.jbt")
+    again.resume({"w": np.zeros((3, 2), np.float32)})
+    np.testing.assert_array_equal(again.params["w"], best.params["w"])
+    np.testing.assert_array_equal(again.record().chosen_updates, [4, 6, 4])
+    other = va.BestParams(lambda p: None, va.ValidationSchedule(2, 0.0), 2, 6, 3,
+                          tmp_path / "best.jbt")
+    with pytest.raises(va.ValidationError, match="best.jbt"):
+        other.resume({"w": np.zeros((3, 2), np.float32)})
+
+
+def test_a_score_of_the_wrong_shape_is_refused():
+    best = va.BestParams(lambda p: np.zeros(3), va.ValidationSchedule(1, 0.0), 1, 1, 2)
+    with pytest.raises(va.ValidationError, match=r"one score per seed \(2,\)"):
+        best(_State(np.zeros((2, 1))), 1)
+
+
+def _scripted(table):
+    """A score factory whose score returns the rows of `table` in turn, recording the
+    parameters it was given."""
+    seen = []
+
+    def make_score(trainer):
+        assert trainer.tree is not None
+        rows = iter(table)
+
+        def score(params):
+            seen.append(jax.device_get(params))
+            return np.asarray(next(rows))
+        return score
+    return make_score, seen
+
+
+@pytest.fixture(scope="module")
+def selected():
+    make_score, seen = _scripted([[5.0, 1.0], [4.0, 2.0], [4.5, 3.0]])
+    validation = va.Validation(make_score, va.ValidationSchedule(every=1, start=0.0))
+    result = sd.train_seeds(_setup(), sd.seed_keys(SEEDS), progress=False,
+                            validation=validation)
+    return result, seen
+
+
+def test_train_seeds_returns_each_seeds_best_validated_parameters(selected):
+    result, seen = selected
+    assert len(seen) == 3
+    np.testing.assert_array_equal(result.validation.updates, [2, 4, 6])
+    np.testing.assert_array_equal(result.validation.chosen_updates, [2, 6])
+    # seed 0 kept what the run had after update 2 (the first validation's parameters),
+    # seed 1 what it ended with
+    first = sd.train_seeds(_setup(), sd.seed_keys(SEEDS), progress=False, stop_after=2)
+    for got, early, final in zip(_leaves(result.params), _leaves(first.state.params),
+                                 _leaves(result.final_params), strict=True):
+        np.testing.assert_array_equal(got[0], early[0])
+        np.testing.assert_array_equal(got[1], final[1])
+    assert any(not np.array_equal(a[0], b[0]) for a, b in
+               zip(_leaves(result.params), _leaves(result.final_params), strict=True))
+    for got, given in zip(_leaves(seen[0]), _leaves(first.state.params), strict=True):
+        np.testing.assert_array_equal(got, given)
+
+
+def test_a_resumed_run_selects_as_the_uncut_run(selected, tmp_path):
+    result, _ = selected
+    make_score, _ = _scripted([[5.0, 1.0]])
+    validation = va.Validation(make_score, va.ValidationSchedule(every=1, start=0.0))
+    sd.train_seeds(_setup(), sd.seed_keys(SEEDS), checkpoint_dir=tmp_path, progress=False,
+                   stop_after=2, validation=validation)
+    assert (tmp_path / va.BEST_NAME).exists()
+    make_score, seen = _scripted([[4.0, 2.0], [4.5, 3.0]])
+    rest = sd.train_seeds(_setup(), sd.seed_keys(SEEDS), checkpoint_dir=tmp_path,
+                          progress=False, resume=True,
+                          validation=va.Validation(make_score, validation.schedule))
+    assert len(seen) == 2
+    np.testing.assert_array_equal(rest.validation.chosen_updates, [2, 6])
+    for a, b in zip(_leaves(rest.params), _leaves(result.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_rows_validation_is_reported_in_its_table_and_figure(tmp_path):
+    from train.thesis import exp1 as ex
+    from train.thesis import report
+    from train.thesis.budgets import replace_budget
+
+    record = va.ValidationRecord(np.array([4, 8]), np.array([[1.0, 7.0], [3.0, 2.0]]),
+                                 np.array([1, 0]))
+    v = ex.validation_json(record, replace_budget("tiny", validation_episodes=6), 100)
+    assert v == {"missions": 6, "env_steps": [400, 800], "updates": [4, 8],
+                 "chosen_updates": [8, 4], "scores": [[1.0, 7.0], [3.0, 2.0]]}
+    assert ex.validation_json(None, replace_budget("tiny"), 100) is None
+    rows = [{"configuration": "DQN", "kind": "dqn", "validation": v},
+            {"configuration": "Manual", "kind": "manual"}]
+    md = report.validation_markdown(rows)
+    assert "| DQN | 6 | 4, 8 | 8, 4 | 3.0, 7.0 |" in md and "Manual" not in md
+    assert report.validation_markdown(rows[1:]) == ""
+    curves = {"DQN": {"env_steps": [100.0, 500.0, 900.0], "mission_return": [0.0, 1.0, 2.0]}}
+    assert report.plot_stored_curves(rows, curves, tmp_path / "curves.png").exists()
