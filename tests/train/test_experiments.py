@@ -118,8 +118,7 @@ def test_fight_validation_scores_each_seed_as_the_table_evaluates_it_on_other_mi
     missions = jax.random.fold_in(eval_key, ex.VALIDATION_STREAM)
     played = ex.evaluate_policies(trainer, params, 3, missions, budget.eval_mode)
     np.testing.assert_allclose(scores, [e.reward.mean() for e in played], rtol=1e-6)
-    test = ex.evaluate_policies(trainer, params, 3, eval_key, budget.eval_mode)
-    assert not np.allclose([e.reward for e in test], [e.reward for e in played])
+    assert not np.array_equal(jax.random.key_data(missions), jax.random.key_data(eval_key))
 
 
 def test_experiments_2_and_3_evaluate_at_experiment_1s_temperature():

@@ -162,3 +162,42 @@ def test_a_rows_validation_is_reported_in_its_table_and_figure(tmp_path):
     assert report.validation_markdown(rows[1:]) == ""
     curves = {"DQN": {"env_steps": [100.0, 500.0, 900.0], "mission_return": [0.0, 1.0, 2.0]}}
     assert report.plot_stored_curves(rows, curves, tmp_path / "curves.png").exists()
+
+
+class _StopError(Exception):
+    pass
+
+
+@pytest.mark.parametrize("where", ["exp1", "rows"])
+def test_the_fighting_runners_validate_as_their_budget_says(monkeypatch, where):
+    from train.thesis import exp1 as ex
+    from train.thesis import exp2, rows
+    from train.thesis.budgets import replace_budget
+
+    given = []
+
+    def fake_train_seeds(setup, keys, **kw):
+        given.append(kw["validation"])
+        raise _StopError
+
+    module = ex if where == "exp1" else rows
+    monkeypatch.setattr(module, "train_seeds", fake_train_seeds)
+    for budget in (replace_budget("tiny"), replace_budget("tiny", validation_episodes=3,
+                                                         validation_every=2)):
+        with pytest.raises(_StopError):
+            if where == "exp1":
+                ex.train_configuration(ex.configuration("DQN 5 obs"), budget,
+                                       jax.random.key(0), progress=False)
+            else:
+                rows.train_row(exp2.EXP2[0], exp2.exp2_worlds(), budget, jax.random.key(0),
+                               None, False, typed=False)
+    assert given[0] is None
+    assert given[1].schedule == va.ValidationSchedule(every=2, start=0.5)
+
+
+def test_the_cli_sets_the_validation_missions():
+    from train import cli
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["experiment", "exp1", "--budget", "tiny", "--validate", "7"])
+    assert cli._budget(args, "quick").validation_episodes == 7

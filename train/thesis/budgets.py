@@ -82,16 +82,23 @@ class Budget:
                           pool_size=self.pool_size)
 
 
+VALIDATED = {"validation_episodes": 50, "validation_every": 2, "validation_start": 0.5}
+"""What the training budgets validate with: 50 missions after every other chunk of the run's
+second half (docs/results.md, "Session 17": a seed's policy still swings there)."""
+
 BUDGETS: dict[str, Budget] = {
-    "full": Budget(),
-    "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128),
-    "demo": Budget(total_steps=524_288, num_worlds=128, updates_per_call=8, pool_size=128),
+    "full": Budget(**VALIDATED),
+    "quick": Budget(total_steps=262_144, num_worlds=128, updates_per_call=8, pool_size=128,
+                    **VALIDATED),
+    "demo": Budget(total_steps=524_288, num_worlds=128, updates_per_call=8, pool_size=128,
+                   **VALIDATED),
     "tiny": Budget(total_steps=4096, num_worlds=16, dqn_rollout_steps=4, ppo_rollout_steps=8,
                    updates_per_call=4, eval_episodes=4, pool_size=16),
 }
 """'full': 80x the thesis's 25 000 ticks per configuration; 'quick': 10x the thesis, over 128
 worlds, for a row in minutes; 'demo' (`jaxbt demo`, one DQN row): twice 'quick', enough for the
-DQN 5 obs row to beat Manual (time and scores: the benchmark report); 'tiny': for tests."""
+DQN 5 obs row to beat Manual (time and scores: the benchmark report); 'tiny': for tests (no
+validation). The others keep each seed's best parameters on validation missions (`VALIDATED`)."""
 
 
 def budget_of(budget: str | Budget) -> Budget:
@@ -107,4 +114,5 @@ def replace_budget(budget: str | Budget, **changes: Any) -> Budget:
     return replace(budget_of(budget), **changes)
 
 
-__all__ = ["BUDGETS", "EVAL_MODES", "Budget", "ExperimentError", "budget_of", "replace_budget"]
+__all__ = ["BUDGETS", "EVAL_MODES", "VALIDATED", "Budget", "ExperimentError", "budget_of",
+           "replace_budget"]
