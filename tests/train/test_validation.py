@@ -201,3 +201,15 @@ def test_the_cli_sets_the_validation_missions():
     parser = cli.build_parser()
     args = parser.parse_args(["experiment", "exp1", "--budget", "tiny", "--validate", "7"])
     assert cli._budget(args, "quick").validation_episodes == 7
+
+
+def test_a_multi_process_run_warns_and_keeps_the_last_parameters(monkeypatch, selected):
+    result, _ = selected
+    monkeypatch.setattr(sd, "_processes", lambda: 2)
+    make_score, seen = _scripted([[9.0, 9.0]] * 3)
+    with pytest.warns(UserWarning, match="2; every seed keeps its last parameters"):
+        plain = sd.train_seeds(_setup(), sd.seed_keys(SEEDS), progress=False,
+                               validation=va.Validation(make_score, va.ValidationSchedule(1, 0)))
+    assert seen == [] and plain.validation is None
+    for a, b in zip(_leaves(plain.params), _leaves(result.final_params), strict=True):
+        np.testing.assert_array_equal(a, b)

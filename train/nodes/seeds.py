@@ -16,6 +16,7 @@ exactly. A seed's key is `jax.random.key(seed)`, as a one-seed run of that seed 
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -188,6 +189,10 @@ class SeedsResult(NamedTuple):
         return take_seed(self.params, index)
 
 
+def _processes() -> int:
+    return jax.process_count()
+
+
 def train_seeds(
     setup: TreeLearningSetup,
     keys: jax.Array,
@@ -213,6 +218,10 @@ def train_seeds(
     trainer, updates = prepare_run(setup, total_steps, stop_after, "train_seeds")
     wrapped = SeedTrainer(trainer, seeds)
     best = None
+    if validation is not None and _processes() > 1:
+        warnings.warn(f"train_seeds: validation during training runs in one process, this run "
+                      f"has {_processes()}; every seed keeps its last parameters", stacklevel=2)
+        validation = None
     if validation is not None:
         path = None if checkpoint_dir is None else Path(checkpoint_dir) / BEST_NAME
         best = BestParams(validation.make_score(trainer), validation.schedule,
