@@ -36,6 +36,7 @@ ESTIMATED_SECONDS = {
     "tests/train/test_losses.py": 70.0,
     "tests/train/test_thesis_trees.py": 70.0,
     "tests/train/test_exp2.py": 60.0,
+    "tests/train/test_validation.py": 60.0,
     "tests/jaxbt/test_patterns.py": 55.0,
     "tests/test_packaging.py": 50.0,
     "tests/sims/test_combat.py": 45.0,
