@@ -636,3 +636,109 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
                         temperature=4.0)
     assert not validated
     assert {ticks[0]["t"] for env, tree, ticks in played if tree == "Learned"} == {4.0}
+
+
+def test_house_score_ranks_by_missions_finished_then_by_fewer_steps():
+    limit = 100
+    score = exp4.house_score
+    # 1 - mean(10, 100) / 100 / 3, computed by hand
+    assert score([True, False], [10, 60], limit) == pytest.approx(0.5 - 0.55 / 3)
+    # one more mission finished outweighs any steps
+    assert score([True, True], [99, 99], limit) > score([True, False], [1, 1], limit)
+    # as many finished: fewer steps wins; an unfinished one counts the limit, not its steps
+    assert score([True, False], [10, 5], limit) > score([True, False], [20, 5], limit)
+    assert score([True, False], [10, 5], limit) == score([True, False], [10, 99], limit)
+
+
+def test_house_validation_plays_each_seeds_learned_tree_on_the_roofs_validation_missions(
+        monkeypatch):
+    """The score compiles the learned tree over the validation house, plays each seed's tick
+    parameters (at the validation temperature, as the table evaluates) on the given key's
+    missions and ranks them by `house_score`; a budget that validates nothing gives None."""
+    from train.nodes.seeds import stack_seeds, take_seed
+    from train.thesis.budgets import replace_budget
+    from train.thesis.exp1 import evaluation_params
+
+    assert exp4.house_validation(exp4.house_budget("tiny"), jax.random.key(0), 4, 50) is None
+    with pytest.raises(ExperimentError, match="house"):
+        exp4.house_validation(replace_budget("tiny", validation_episodes=4), jax.random.key(0),
+                              4, 50, house="attic")
+    budget = replace_budget("tiny", validation_episodes=4)
+    built = {0: ([True, False, True], [30, 50, 40]), 1: ([True, True, False], [45, 45, 50])}
+    made, played = [], []
+
+    def make_evaluator(tree, env, n, max_steps, tally=None):
+        made.append((env.params.blueprint_cells.shape, n, max_steps, tally))
+
+        def run(tick, key):
+            played.append((tick, key))
+            b, s = built[len(played) - 1]
+            return np.asarray(b), np.asarray(s), np.zeros(3), np.zeros(3, bool)
+        return run
+
+    monkeypatch.setattr(exp4, "make_house_evaluator", make_evaluator)
+    key = jax.random.key(7)
+    validation = exp4.house_validation(budget, key, 3, 50)
+    assert validation.schedule == budget.validation_schedule()
+    trainer = make_tree_trainer(exp4.learning_setup(budget))
+    params = stack_seeds([jax.jit(trainer.init)(jax.random.key(i)).params for i in (0, 1)])
+    scores = validation.make_score(trainer)(params)
+    roof = exp4.worlds(exp4.VALIDATION_HOUSE)
+    assert made == [(roof.params.blueprint_cells.shape, 3, 50, None)]
+    np.testing.assert_allclose(scores, [exp4.house_score(*built[i], 50) for i in (0, 1)])
+    assert scores[0] > scores[1]  # as many finished, in fewer steps
+    for i, (tick, k) in enumerate(played):
+        assert jax.random.key_data(k).tolist() == jax.random.key_data(key).tolist()
+        want = evaluation_params(trainer, take_seed(params, i), "predict",
+                                 exp4.VALIDATION_TEMPERATURE)
+        jax.tree.map(np.testing.assert_array_equal, tick, want)
+
+
+def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_updates(
+        tmp_path, monkeypatch):
+    """Without a trained tree, run_experiment trains with `house_validation` on its validation
+    missions (the temperature's: never the table's) and writes which update each seed's
+    parameters come from into table.json and table.md."""
+    from train.nodes.validation import ValidationRecord
+    from train.thesis.budgets import replace_budget
+    from train.thesis.exp1 import VALIDATION_STREAM
+
+    budget = replace_budget("tiny", validation_episodes=3)
+    seen = {}
+    record = ValidationRecord(np.asarray([4, 8]), np.asarray([[0.2, 0.5], [0.4, 0.1]]),
+                              np.asarray([1, 0]))
+
+    def house_validation(b, key, missions, max_steps):
+        seen["validation"] = (b, jax.random.key_data(key).tolist(), missions, max_steps)
+        return "validation"
+
+    class Config:
+        steps_per_update = 64
+
+    def train(b, keys, log_dir, progress, validation):
+        seen["train"] = validation
+        trainer = type("T", (), {"config": Config()})()
+        return exp4.Trained(trainer=trainer, params={}, curves={}, steps=512, seconds=1.0,
+                            seeds=2, validation=record)
+
+    monkeypatch.setattr(exp4, "house_validation", house_validation)
+    monkeypatch.setattr(exp4, "train", train)
+    monkeypatch.setattr(exp4, "worlds", lambda house: house)
+    monkeypatch.setattr(exp4, "tree_for", lambda name, trained, env, mode="predict": (name, {}))
+    monkeypatch.setattr(exp4, "learned_params", lambda trained, i, mode, t: {"t": t})
+    monkeypatch.setattr(exp4, "make_house_evaluator", lambda *a: None)
+    monkeypatch.setattr(exp4, "play_each", lambda run, ticks, key: [_eval([1], [10], [31])
+                                                                   for _ in ticks])
+    monkeypatch.setattr(exp4, "phase_tally", lambda tree: None)
+    exp4.run_experiment(tmp_path, budget=budget, progress=False, seeds=2, missions=5,
+                        max_steps=40, temperature=2.0)
+    k_validate = jax.random.fold_in(exp4.eval_key(0), VALIDATION_STREAM)
+    assert seen["validation"] == (budget, jax.random.key_data(k_validate).tolist(), 5, 40)
+    assert seen["train"] == "validation"
+    v = json.loads((tmp_path / "table.json").read_text())["meta"]["validation"]
+    assert (v["house"], v["missions"], v["temperature"]) == (
+        exp4.VALIDATION_HOUSE, 5, exp4.VALIDATION_TEMPERATURE)
+    assert v["updates"] == [4, 8] and v["chosen_updates"] == [8, 4]
+    assert v["env_steps"] == [4 * 64, 8 * 64]
+    md = (tmp_path / "table.md").read_text()
+    assert "Parameters picked on validation missions" in md and "| 8, 4 |" in md

@@ -12,10 +12,12 @@ once, inside one tree.
   `evaluate_each` the same missions for each seed's parameters; `phase_tally` counts where the
   ticks go (moving for logs, moving to the place, aiming, mining);
 - `run_experiment(out, seeds=N)`: trains the learned tree (on walls and roof; N seeds together,
-  `train.nodes.seeds`), evaluates Manual once and each Learned seed on the same missions of the
-  walls-only and the full house (Learned at the temperature `choose_temperature` picks on
-  validation missions), and writes `table.md`, `table.json` (rows per seed and with
-  95% intervals, `train.thesis.stats`, and the thesis's claims judged on them,
+  `train.nodes.seeds`; each seed keeps the parameters that built the roof best on validation
+  missions during training, `house_validation`), evaluates Manual once and each Learned
+  seed on the same missions of the walls-only and the full house (Learned at the temperature
+  `choose_temperature` picks on validation missions), and writes `table.md`, `table.json`
+  (rows per seed and with 95% intervals, `train.thesis.stats`, and the thesis's claims judged
+  on them,
   `conclusions.CLAIMS["exp4"]`), `curves.json`, `learning_curves.png` (Figure 43) and
   `steps.png` (Figure 44) under `out`.
 
@@ -55,15 +57,18 @@ from train.envs.worlds import SimWorlds
 from train.nodes.learners import NodeLearner
 from train.nodes.seeds import split_keys, take_seed, train_seeds
 from train.nodes.trainer import TreeLearningSetup, TreeTrainer
+from train.nodes.validation import Validation, ValidationRecord
 from train.thesis.budgets import Budget, ExperimentError, budget_of
 from train.thesis.conclusions import conclusions_markdown, judge
 from train.thesis.exp1 import (
     PREDICT_TEMPERATURE,
+    VALIDATION_STREAM,
     as_seed_keys,
     check_temperature,
     dqn_algorithm,
     evaluation_params,
     experiment_keys,
+    validation_json,
 )
 from train.thesis.house_leaves import (
     AIM,
@@ -74,7 +79,7 @@ from train.thesis.house_leaves import (
 )
 from train.thesis.house_leaves import blackboard as house_blackboard
 from train.thesis.house_worlds import HOUSES, training_worlds, worlds
-from train.thesis.report import merge_curves
+from train.thesis.report import merge_curves, validation_markdown
 from train.thesis.rewards import movement_reward, shaped_targeting_reward
 from train.thesis.spaces import house_actions as node_actions
 from train.thesis.spaces import movement_observation, targeting_observation
@@ -441,7 +446,8 @@ def exp4_conclusions(rows: SequenceT[Mapping[str, Any]]) -> list[dict[str, str]]
 class Trained:
     """The learned tree after training: trainer, the first seed's parameters (what a one-seed
     run gives), curves (merged over seeds) and time; `all_params` every seed's parameters with
-    a leading seed axis (`train.nodes.seeds`), `seeds` their number."""
+    a leading seed axis (`train.nodes.seeds`), `seeds` their number; `validation` the scores
+    the parameters were picked by (`house_validation`), when the run validated."""
 
     trainer: TreeTrainer
     params: dict[str, Any]
@@ -450,6 +456,7 @@ class Trained:
     seconds: float
     all_params: dict[str, Any] | None = None
     seeds: int = 1
+    validation: ValidationRecord | None = None
 
     def seed_params(self, index: int) -> dict[str, Any]:
         """Seed `index`'s parameters by node."""
@@ -489,16 +496,67 @@ def seeds_curves(histories: SequenceT[Mapping[str, np.ndarray]]) -> dict[str, di
 
 
 def train(budget: str | Budget, key: jax.Array, log_dir: str | Path | None = None,
-          progress: bool = True) -> Trained:
+          progress: bool = True, validation: Validation | None = None) -> Trained:
     """Train both nodes of the learned tree at once (walls and roof, random layouts). `key` is
-    one key or stacked seed keys (`exp1.experiment_keys`): the seeds train together."""
+    one key or stacked seed keys (`exp1.experiment_keys`): the seeds train together. With
+    `validation` (`house_validation`) each seed keeps its best-validated parameters."""
     setup = learning_setup(budget)
     start = time.perf_counter()
-    result = train_seeds(setup, as_seed_keys(key), log_dir=log_dir, progress=progress)
+    result = train_seeds(setup, as_seed_keys(key), log_dir=log_dir, progress=progress,
+                         validation=validation)
     jax.block_until_ready(result.params)
     return Trained(result.trainer, result.seed_params(0), seeds_curves(result.histories),
                    int(result.state.env_steps[0]), time.perf_counter() - start,
-                   result.params, result.seeds)
+                   result.params, result.seeds, result.validation)
+
+
+VALIDATION_HOUSE = "roof"
+"""The house `house_validation` plays: it holds the walls, so a seed that finishes it has built
+both, and it is the harder of the two targets."""
+
+VALIDATION_TEMPERATURE = {MOVEMENT: 4.0, TARGETING: 8.0}
+"""The per-node temperatures `house_validation` plays at, from the middle of
+`NODE_TEMPERATURES` (the table's temperature is chosen afterwards, on the picked parameters)."""
+
+
+def house_score(built: np.ndarray, steps: np.ndarray, max_steps: int) -> float:
+    """A validation score that ranks by missions finished, then by fewer steps per mission (an
+    unfinished one counted at `max_steps`): the steps term stays under one mission's worth."""
+    built = np.asarray(built, bool)
+    censored = float(np.mean(np.where(built, steps, max_steps))) / max_steps
+    return float(np.mean(built)) - censored / (len(built) + 1)
+
+
+def house_validation(budget: Budget, key: jax.Array, missions: int, max_steps: int,
+                     house: str = VALIDATION_HOUSE,
+                     temperature: Temperature = VALIDATION_TEMPERATURE) -> Validation | None:
+    """Validation during the house's training (`train.nodes.validation`): each seed's learned
+    tree plays `missions` missions of `house` drawn from `key` (the validation missions, never
+    the table's), acting as `budget.eval_mode` says at `temperature`, scored by `house_score`;
+    None when the budget validates nothing (`Budget.validation_episodes` 0)."""
+    if not budget.validation_episodes:
+        return None
+    if house not in HOUSES:
+        raise ExperimentError(f"house must be one of {HOUSES}, got {house!r}")
+    check_temperature(temperature, "validation temperature")
+
+    def make_score(trainer: TreeTrainer) -> Callable[[Any], np.ndarray]:
+        env = worlds(house)
+        tree = compile_house(learned_tree(), env, dict(trainer.tree.policies))
+        run = make_house_evaluator(tree, env, missions, max_steps)
+
+        def score(params: Mapping[str, Any]) -> np.ndarray:
+            seeds = int(jax.tree.leaves(params)[0].shape[0])
+            out = []
+            for i in range(seeds):
+                tick = evaluation_params(trainer, take_seed(params, i), budget.eval_mode,
+                                         temperature)
+                built, steps, *_ = jax.device_get(run(tick, key))
+                out.append(house_score(built, steps, max_steps))
+            return np.asarray(out)
+        return score
+
+    return Validation(make_score, budget.validation_schedule())
 
 
 def train_keys(seed: int = 0, seeds: int = 1) -> jax.Array:
@@ -665,8 +723,12 @@ def write_results(out: Path, rows: list[dict[str, Any]], meta: Mapping[str, Any]
     out.mkdir(parents=True, exist_ok=True)
     conclusions = exp4_conclusions(rows)
     note = f"Made by `{meta['command']}`.\n\n" if meta.get("command") else ""
+    picked = ([{"configuration": f"Learned ({meta['validation']['house']}, "
+                                 f"{temperature_text(meta['validation']['temperature'])})",
+                "validation": meta["validation"]}] if meta.get("validation") else [])
     (out / "table.md").write_text(note + "**Experiment 4 (Table 8)**\n\n" + table_markdown(rows)
                                   + seeds_markdown(rows) + phases_markdown(rows)
+                                  + validation_markdown(picked, digits=3)
                                   + conclusions_markdown(conclusions))
     (out / "table.json").write_text(json.dumps({"meta": dict(meta), "rows": rows,
                                                 "conclusions": conclusions}, indent=1))
@@ -709,7 +771,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
                    houses: SequenceT[str] = HOUSES, temperature: Temperature | None = None,
                    trained: Trained | None = None) -> list[dict[str, Any]]:
     """Train the learned tree (`seeds` seeds, `seed`, `seed + 1`, ..., together, on
-    `train_keys`; or take `trained`, made by `train` on them), evaluate Manual (once) and each
+    `train_keys`, validated as the budget says by `house_validation` on the validation
+    missions; or take `trained`, made by `train` on them), evaluate Manual (once) and each
     seed of Learned on the same missions of each house in `houses` (capped at `max_steps`,
     default `EVAL_STEPS` of a named budget), write the folder. In "predict" mode Learned acts
     at `temperature` (one, or one per node), or when None, in each house, at the per-node
@@ -730,11 +793,17 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     if trained is not None and trained.seeds != seeds:
         raise ExperimentError(f"trained has {trained.seeds} seed(s), seeds={seeds}")
     k_eval = eval_key(seed)
-    k_validate = jax.random.fold_in(k_eval, 1)
+    k_validate = jax.random.fold_in(k_eval, VALIDATION_STREAM)
     if trained is None:
-        trained = train(budget, train_keys(seed, seeds), out / "logs", progress)
+        trained = train(budget, train_keys(seed, seeds), out / "logs", progress,
+                        house_validation(budget, k_validate, missions, int(max_steps)))
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
+    if trained.validation is not None:
+        meta["validation"] = {**validation_json(trained.validation, budget,
+                                                trained.trainer.config.steps_per_update),
+                              "missions": missions, "house": VALIDATION_HOUSE,
+                              "temperature": VALIDATION_TEMPERATURE}
     evaluators: dict[tuple[str, str], tuple[SimWorlds, CompiledTree, Any, Evaluator]] = {}
 
     def evaluator(name: str, house: str) -> tuple[SimWorlds, CompiledTree, Any, Evaluator]:
@@ -789,7 +858,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 
 __all__ = [
-    "CONFIGURATIONS", "EVAL_STEPS", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "HOUSE_OBJECTIVES",
+    "CONFIGURATIONS", "EVAL_STEPS", "VALIDATION_HOUSE", "VALIDATION_TEMPERATURE",
+    "house_score", "house_validation", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "HOUSE_OBJECTIVES",
     "NODE_TEMPERATURES",
     "OBJECTIVES", "PHASES", "Temperature", "phase_tally", "phase_ticks", "phases_markdown",
     "best_temperature", "choose_temperature", "eval_key",

@@ -63,9 +63,10 @@ def seeds_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def validation_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+def validation_markdown(rows: Sequence[Mapping[str, Any]], digits: int = 1) -> str:
     """Per row that validated during training: its missions, when it validated and which
-    update each seed's evaluated parameters come from (`train.nodes.validation`)."""
+    update each seed's evaluated parameters come from (`train.nodes.validation`), the picked
+    scores with `digits` decimals."""
     with_val = [r for r in rows if r.get("validation")]
     if not with_val:
         return ""
@@ -82,7 +83,7 @@ def validation_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
         cells = [str(r["configuration"]), str(v["missions"]),
                  ", ".join(str(u) for u in v["updates"]),
                  ", ".join(str(u) for u in v["chosen_updates"]),
-                 ", ".join(f"{scores[k, i]:.1f}" for i, k in enumerate(picked))]
+                 ", ".join(f"{scores[k, i]:.{digits}f}" for i, k in enumerate(picked))]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
