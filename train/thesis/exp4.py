@@ -17,9 +17,8 @@ once, inside one tree.
   seed on the same missions of the walls-only and the full house (Learned at the temperature
   `choose_temperature` picks on validation missions), and writes `table.md`, `table.json`
   (rows per seed and with 95% intervals, `train.thesis.stats`, and the thesis's claims judged
-  on them,
-  `conclusions.CLAIMS["exp4"]`), `curves.json`, `learning_curves.png` (Figure 43) and
-  `steps.png` (Figure 44) under `out`.
+  on them, `conclusions.CLAIMS["exp4"]`), `curves.json`, `learning_curves.png` (Figure 43)
+  and `steps.png` (Figure 44) under `out`.
 
 Departures from the thesis: Targeting learns from Table 7's row plus an aim shaping term;
 training missions start part-way through the house (`house_worlds`); Learned's evaluation
