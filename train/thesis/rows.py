@@ -201,16 +201,20 @@ def tick_params(trainer, params: Mapping[str, Any], mode: str = "as_trained"
     return evaluation_params(trainer, params, mode, EXP1_TEMPERATURE)
 
 
+def missions(worlds, n: int, typed: bool) -> tuple[int, Any, np.ndarray | None]:
+    """The missions a row plays: `n`, or with `typed` `n` of each enemy type in rotation;
+    returns their number, the reset that draws them (None: the worlds' own) and their types."""
+    if not typed:
+        return n, None, None
+    total = n * int(worlds.static.n_mob_types)
+    return total, rotation_reset(worlds), rotation_types(total, int(worlds.static.n_mob_types))
+
+
 def evaluate(trainer_or_tree, params, worlds, n: int, key, typed: bool,
              mode: str = "as_trained") -> tuple[EvalResult, np.ndarray | None]:
     """Evaluation (a trainer's nodes acting as `tick_params` says, or a compiled tree);
     with `typed`, `n` missions of each enemy type (and their types)."""
-    if typed:
-        n_types = int(worlds.static.n_mob_types)
-        total = n * n_types
-        reset = rotation_reset(worlds)
-    else:
-        total, reset = n, None
+    total, reset, types = missions(worlds, n, typed)
     if hasattr(trainer_or_tree, "greedy_params"):
         res = evaluate_tree(trainer_or_tree.tree,
                             tick_params(trainer_or_tree, params, mode), worlds,
@@ -218,23 +222,19 @@ def evaluate(trainer_or_tree, params, worlds, n: int, key, typed: bool,
     else:
         res = evaluate_tree(trainer_or_tree, params, worlds, fight_reward, total, key,
                             reset=reset)
-    return res, (rotation_types(total, n_types) if typed else None)
+    return res, types
 
 
 def evaluate_all(trainer, params, worlds, n: int, key, typed: bool, mode: str = "as_trained"
                  ) -> tuple[EvalResult, np.ndarray | None]:
     """`evaluate` of every seed of `params` (a leading seed axis) on the same missions,
     pooled seed-major (with the types repeated per seed)."""
-    if typed:
-        n_types = int(worlds.static.n_mob_types)
-        total, reset = n * n_types, rotation_reset(worlds)
-    else:
-        total, reset = n, None
+    total, reset, types = missions(worlds, n, typed)
     tick = jax.vmap(lambda p: tick_params(trainer, p, mode))(params)
     evaluations = evaluate_seeds(trainer.tree, tick, worlds, fight_reward, total, key,
                                  reset=reset)
-    types = np.tile(rotation_types(total, n_types), len(evaluations)) if typed else None
-    return pool_evaluations(evaluations), types
+    return pool_evaluations(evaluations), (None if types is None
+                                           else np.tile(types, len(evaluations)))
 
 
 def save_policies(out: Path | None, config: TreeConfiguration, trainer,
@@ -264,12 +264,8 @@ def train_row(config: TreeConfiguration, worlds, budget: Budget, key, out: Path 
     s = setup(config.build(), worlds, config.nodes, budget, training)
     keys = split_keys(as_seed_keys(key), 2)
     k_train, k_eval = keys[:, 0], keys[0, 1]
-    if typed:
-        n_types = int(worlds.static.n_mob_types)
-        validation = fight_validation(budget, k_eval, budget.validation_episodes * n_types,
-                                      rotation_reset(worlds))
-    else:
-        validation = fight_validation(budget, k_eval)
+    total, reset, _ = missions(worlds, budget.validation_episodes, typed)
+    validation = fight_validation(budget, k_eval, total, reset)
     start = time.perf_counter()
     result = train_seeds(s, k_train, progress=progress,
                          log_dir=None if out is None else out / "logs" / config.slug,
@@ -308,6 +304,7 @@ def printer(progress: bool) -> Callable[[TreeResult], None]:
 
 __all__ = [
     "EXPERIMENT1_DQN", "NodeTraining", "TreeConfiguration", "TreeResult", "evaluate",
-    "evaluate_all", "fixed_row", "policy_path", "printer", "save_policies", "select", "setup",
+    "evaluate_all", "fixed_row", "missions", "policy_path", "printer", "save_policies",
+    "select", "setup",
     "tick_params", "train_row",
 ]
