@@ -733,6 +733,8 @@ def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_
     exp4.run_experiment(tmp_path, budget=budget, progress=False, seeds=2, missions=5,
                         max_steps=40, temperature=2.0)
     k_validate = jax.random.fold_in(exp4.eval_key(0), VALIDATION_STREAM)
+    assert (jax.random.key_data(exp4.validation_key(0)).tolist()
+            == jax.random.key_data(k_validate).tolist())
     assert seen["validation"] == (budget, jax.random.key_data(k_validate).tolist(), 5, 40)
     assert seen["train"] == "validation"
     v = json.loads((tmp_path / "table.json").read_text())["meta"]["validation"]

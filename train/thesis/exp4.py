@@ -568,6 +568,12 @@ def eval_key(seed: int = 0) -> jax.Array:
     return split_keys(experiment_keys(seed, 1), 2)[0, 1]
 
 
+def validation_key(seed: int = 0) -> jax.Array:
+    """The key of `run_experiment(seed=seed)`'s validation missions (`house_validation` during
+    training, then `choose_temperature`): drawn beside the table's, never the same."""
+    return jax.random.fold_in(eval_key(seed), VALIDATION_STREAM)
+
+
 def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
              mode: str = "predict", seed: int = 0,
              temperature: Temperature = EVAL_TEMPERATURE) -> tuple[CompiledTree, Any]:
@@ -791,8 +797,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
             "seed": seed, "seeds": seeds, "eval_max_steps": max_steps, "command": command}
     if trained is not None and trained.seeds != seeds:
         raise ExperimentError(f"trained has {trained.seeds} seed(s), seeds={seeds}")
-    k_eval = eval_key(seed)
-    k_validate = jax.random.fold_in(k_eval, VALIDATION_STREAM)
+    k_eval, k_validate = eval_key(seed), validation_key(seed)
     if trained is None:
         trained = train(budget, train_keys(seed, seeds), out / "logs", progress,
                         house_validation(budget, k_validate, missions, int(max_steps)))
@@ -861,7 +866,7 @@ __all__ = [
     "house_score", "house_validation", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "HOUSE_OBJECTIVES",
     "NODE_TEMPERATURES",
     "OBJECTIVES", "PHASES", "Temperature", "phase_tally", "phase_ticks", "phases_markdown",
-    "best_temperature", "choose_temperature", "eval_key",
+    "best_temperature", "choose_temperature", "eval_key", "validation_key",
     "temperature_grid", "temperature_text", "evaluate_each", "exp4_conclusions",
     "house_row", "pool", "row_name", "seeds_curves", "seeds_markdown", "HOUSES", "MISSIONS",
     "MOVEMENT", "TARGETING", "HouseEval",
