@@ -372,7 +372,7 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--validate", type=int, default=None, metavar="N",
                    help="play N validation missions at points of the run's second half and "
                    "keep each seed's best parameters (0: keep the last; see "
-                   "Budget.validation_episodes)")
+                   "Budget.validation_episodes; exp4 plays as many as its table, --episodes)")
     p.add_argument("--sim-defaults", action="store_true",
                    help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

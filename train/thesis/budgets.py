@@ -37,7 +37,8 @@ class Budget:
     `validation_episodes` > 0 also plays that many validation missions (their own key) after
     every `validation_every`-th chunk of the run's last `1 - validation_start`, and each seed
     keeps the parameters that scored best there (`train.nodes.validation`); 0 keeps the
-    parameters the run ends with.
+    parameters the run ends with. Experiment 4 plays as many house missions as its table
+    (`exp4.house_validation`): one lasts up to thousands of ticks.
     """
 
     total_steps: int = 2_000_000
