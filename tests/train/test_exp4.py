@@ -723,6 +723,7 @@ def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_
 
     monkeypatch.setattr(exp4, "house_validation", house_validation)
     monkeypatch.setattr(exp4, "train", train)
+    monkeypatch.setattr(exp4, "save_policies", lambda out, trained: seen.update(saved=trained))
     monkeypatch.setattr(exp4, "worlds", lambda house: house)
     monkeypatch.setattr(exp4, "tree_for", lambda name, trained, env, mode="predict": (name, {}))
     monkeypatch.setattr(exp4, "learned_params", lambda trained, i, mode, t: {"t": t})
@@ -737,6 +738,7 @@ def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_
             == jax.random.key_data(k_validate).tolist())
     assert seen["validation"] == (budget, jax.random.key_data(k_validate).tolist(), 5, 40)
     assert seen["train"] == "validation"
+    assert seen["saved"].validation is record  # the trained nodes are saved
     v = json.loads((tmp_path / "table.json").read_text())["meta"]["validation"]
     assert (v["house"], v["missions"], v["temperature"]) == (
         exp4.VALIDATION_HOUSE, 5, exp4.VALIDATION_TEMPERATURE)
@@ -744,3 +746,24 @@ def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_
     assert v["env_steps"] == [4 * 64, 8 * 64]
     md = (tmp_path / "table.md").read_text()
     assert "Parameters picked on validation missions" in md and "| 8, 4 |" in md
+
+
+def test_saved_policies_load_back_as_every_seeds_parameters(tmp_path):
+    """run_experiment's saved policies (`save_policies`) rebuild the trained tree
+    (`load_trained`) seed by seed, to evaluate again without training; a missing one is
+    named."""
+    from train.nodes.seeds import stack_seeds
+
+    budget = exp4.house_budget("tiny")
+    trainer = make_tree_trainer(exp4.learning_setup(budget))
+    per_seed = [jax.jit(trainer.init)(jax.random.key(i)).params for i in (3, 4)]
+    trained = exp4.Trained(trainer, per_seed[0], {}, 0, 0.0, stack_seeds(per_seed), 2)
+    paths = exp4.save_policies(tmp_path, trained)
+    assert [p.name for p in paths] == ["movement.jbt", "targeting.jbt", "movement.seed1.jbt",
+                                       "targeting.seed1.jbt"]
+    loaded = exp4.load_trained(tmp_path, budget, seeds=2)
+    assert loaded.seeds == 2
+    for i in (0, 1):
+        jax.tree.map(np.testing.assert_array_equal, loaded.seed_params(i), per_seed[i])
+    with pytest.raises(ExperimentError, match="seed2"):
+        exp4.load_trained(tmp_path, budget, seeds=3)

@@ -54,8 +54,9 @@ from sims import commands
 from train.algos.dqn import DQNConfig
 from train.envs.worlds import SimWorlds
 from train.nodes.learners import NodeLearner
-from train.nodes.seeds import split_keys, take_seed, train_seeds
-from train.nodes.trainer import TreeLearningSetup, TreeTrainer
+from train.nodes.policies import export_policy, import_policy
+from train.nodes.seeds import seed_path, split_keys, stack_seeds, take_seed, train_seeds
+from train.nodes.trainer import TreeLearningSetup, TreeTrainer, make_tree_trainer
 from train.nodes.validation import Validation, ValidationRecord
 from train.thesis.budgets import Budget, ExperimentError, budget_of
 from train.thesis.conclusions import conclusions_markdown, judge
@@ -558,6 +559,42 @@ def house_validation(budget: Budget, key: jax.Array, missions: int, max_steps: i
     return Validation(make_score, budget.validation_schedule())
 
 
+NODES = (MOVEMENT, TARGETING)
+
+
+def policy_file(out: str | Path, node: str, seed: int = 0) -> Path:
+    """Where `run_experiment` saves seed `seed`'s policy of learning node `node`."""
+    return seed_path(Path(out) / "checkpoints" / f"{node.lower()}.jbt", seed)
+
+
+def save_policies(out: str | Path, trained: Trained) -> list[Path]:
+    """Every seed's policy of both nodes under `out/checkpoints` (`policy_file`)."""
+    paths = []
+    for i in range(trained.seeds):
+        params = trained.seed_params(i)
+        for name in NODES:
+            paths.append(Path(export_policy(policy_file(out, name, i), trained.trainer, name,
+                                            params[name], experiment="exp4", seed=i)))
+    return paths
+
+
+def load_trained(out: str | Path, budget: str | Budget, seeds: int = 1) -> Trained:
+    """The learned tree of a `run_experiment` folder from its saved policies (`save_policies`),
+    to evaluate again (`run_experiment(..., trained=...)`) without training; `budget` is the
+    one it trained at (the nodes' networks)."""
+    trainer = make_tree_trainer(learning_setup(budget))
+    missing = [str(policy_file(out, n, i)) for i in range(seeds) for n in NODES
+               if not policy_file(out, n, i).exists()]
+    if missing:
+        raise ExperimentError(f"{out}: no saved policy {missing[0]} (run_experiment saves "
+                              f"them under checkpoints/)")
+    per_seed = [{n: import_policy(policy_file(out, n, i), trainer, n) for n in NODES}
+                for i in range(seeds)]
+    table = Path(out) / "table.json"
+    steps = json.loads(table.read_text())["meta"].get("training_steps", 0) if table.exists() else 0
+    return Trained(trainer, per_seed[0], {}, int(steps), 0.0, stack_seeds(per_seed), seeds)
+
+
 def train_keys(seed: int = 0, seeds: int = 1) -> jax.Array:
     """The stacked training keys of `run_experiment`'s seeds `seed..seed+seeds-1`."""
     return split_keys(experiment_keys(seed, seeds), 2)[:, 0]
@@ -801,6 +838,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     if trained is None:
         trained = train(budget, train_keys(seed, seeds), out / "logs", progress,
                         house_validation(budget, k_validate, missions, int(max_steps)))
+        save_policies(out, trained)
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
     if trained.validation is not None:
@@ -863,7 +901,8 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 __all__ = [
     "CONFIGURATIONS", "EVAL_STEPS", "VALIDATION_HOUSE", "VALIDATION_TEMPERATURE",
-    "house_score", "house_validation", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "HOUSE_OBJECTIVES",
+    "house_score", "house_validation", "NODES", "load_trained", "policy_file",
+    "save_policies", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "HOUSE_OBJECTIVES",
     "NODE_TEMPERATURES",
     "OBJECTIVES", "PHASES", "Temperature", "phase_tally", "phase_ticks", "phases_markdown",
     "best_temperature", "choose_temperature", "eval_key", "validation_key",
