@@ -31,7 +31,7 @@ ESTIMATED_SECONDS = {
     "tests/sims/test_invariants.py": 110.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[03_execution_node]": 105.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[04_control_flow_node]": 100.0,
-    "tests/train/test_exp4.py": 90.0,
+    "tests/train/test_exp4.py": 110.0,
     "tests/sims/test_scenarios.py": 80.0,
     "tests/train/test_losses.py": 70.0,
     "tests/train/test_thesis_trees.py": 70.0,
