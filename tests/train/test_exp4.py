@@ -638,6 +638,15 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
     assert {ticks[0]["t"] for env, tree, ticks in played if tree == "Learned"} == {4.0}
 
 
+@pytest.fixture(scope="module")
+def tiny_trained():
+    """The learned tree's trainer at the tiny budget and two seeds' initial parameters (built
+    once: the validation and the save/load tests share them)."""
+    trainer = make_tree_trainer(exp4.learning_setup(exp4.house_budget("tiny")))
+    init = jax.jit(trainer.init)
+    return trainer, [init(jax.random.key(i)).params for i in (3, 4)]
+
+
 def test_house_score_ranks_by_missions_finished_then_by_fewer_steps():
     limit = 100
     score = exp4.house_score
@@ -651,7 +660,7 @@ def test_house_score_ranks_by_missions_finished_then_by_fewer_steps():
 
 
 def test_house_validation_plays_each_seeds_learned_tree_on_the_roofs_validation_missions(
-        monkeypatch):
+        monkeypatch, tiny_trained):
     """The score compiles the learned tree over the validation house, plays each seed's tick
     parameters (at the validation temperature, as the table evaluates) on the given key's
     missions and ranks them by `house_score`; a budget that validates nothing gives None."""
@@ -680,8 +689,8 @@ def test_house_validation_plays_each_seeds_learned_tree_on_the_roofs_validation_
     key = jax.random.key(7)
     validation = exp4.house_validation(budget, key, 3, 50)
     assert validation.schedule == budget.validation_schedule()
-    trainer = make_tree_trainer(exp4.learning_setup(budget))
-    params = stack_seeds([jax.jit(trainer.init)(jax.random.key(i)).params for i in (0, 1)])
+    trainer, per_seed = tiny_trained
+    params = stack_seeds(per_seed)
     scores = validation.make_score(trainer)(params)
     roof = exp4.worlds(exp4.VALIDATION_HOUSE)
     assert made == [(roof.params.blueprint_cells.shape, 3, 50, None)]
@@ -748,15 +757,14 @@ def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_
     assert "Parameters picked on validation missions" in md and "| 8, 4 |" in md
 
 
-def test_saved_policies_load_back_as_every_seeds_parameters(tmp_path):
+def test_saved_policies_load_back_as_every_seeds_parameters(tmp_path, tiny_trained):
     """run_experiment's saved policies (`save_policies`) rebuild the trained tree
     (`load_trained`) seed by seed, to evaluate again without training; a missing one is
     named."""
     from train.nodes.seeds import stack_seeds
 
     budget = exp4.house_budget("tiny")
-    trainer = make_tree_trainer(exp4.learning_setup(budget))
-    per_seed = [jax.jit(trainer.init)(jax.random.key(i)).params for i in (3, 4)]
+    trainer, per_seed = tiny_trained
     trained = exp4.Trained(trainer, per_seed[0], {}, 0, 0.0, stack_seeds(per_seed), 2)
     paths = exp4.save_policies(tmp_path, trained)
     assert [p.name for p in paths] == ["movement.jbt", "targeting.jbt", "movement.seed1.jbt",
