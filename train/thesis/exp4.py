@@ -86,6 +86,8 @@ from train.thesis.spaces import movement_observation, targeting_observation
 from train.thesis.stats import LEVEL, METHOD, Interval, bootstrap_interval, row_statistics
 
 MOVEMENT, TARGETING = "Movement", "Targeting"
+NODES = (MOVEMENT, TARGETING)
+"""The learned tree's learning nodes."""
 CONFIGURATIONS = ("Manual", "Learned")
 MISSIONS = 25
 """Table 8's evaluation missions per configuration and house."""
@@ -471,7 +473,7 @@ def curves_of(history: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[flo
     """Figure 43: each node's mean episode return per update against world ticks."""
     steps = history.get("env_steps")
     out = {}
-    for name in (MOVEMENT, TARGETING):
+    for name in NODES:
         ret = history.get(f"tree/{name}/episode_return")
         if ret is None or steps is None:
             continue
@@ -485,7 +487,7 @@ def seeds_curves(histories: SequenceT[Mapping[str, np.ndarray]]) -> dict[str, di
     seeds, and "per_seed")."""
     per_seed = [curves_of(h) for h in histories]
     out = {}
-    for name in (MOVEMENT, TARGETING):
+    for name in NODES:
         mine = [{"env_steps": c[name]["env_steps"], "mission_return": c[name]["episode_return"]}
                 for c in per_seed if name in c]
         merged = merge_curves(mine)
@@ -558,8 +560,6 @@ def house_validation(budget: Budget, key: jax.Array, missions: int, max_steps: i
 
     return Validation(make_score, budget.validation_schedule())
 
-
-NODES = (MOVEMENT, TARGETING)
 
 
 def policy_file(out: str | Path, node: str, seed: int = 0) -> Path:
