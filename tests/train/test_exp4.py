@@ -4,6 +4,7 @@ learned tree's two nodes trained in one rollout."""
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -586,6 +587,19 @@ def test_named_budgets_train_the_house_over_its_own_worlds(tmp_path, monkeypatch
     assert (seen[1].num_worlds, seen[1].total_steps) == (256, BUDGETS["demo"].total_steps)
 
 
+FAKE_TRAINER = SimpleNamespace(tree=SimpleNamespace(policies={}),
+                               config=SimpleNamespace(steps_per_update=64))
+
+
+def _fake_trees(monkeypatch):
+    """Houses, trees and their compile as names: `make_house_evaluator` gets "Manual" or
+    "Learned" and the house."""
+    monkeypatch.setattr(exp4, "worlds", lambda house: house)
+    monkeypatch.setattr(exp4, "manual_tree", lambda: "Manual")
+    monkeypatch.setattr(exp4, "learned_tree", lambda: "Learned")
+    monkeypatch.setattr(exp4, "compile_house", lambda tree, env, policies=None: tree)
+
+
 def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp_path,
                                                                              monkeypatch):
     """run_experiment validates the temperature on each house's missions (the roof's inner
@@ -614,14 +628,13 @@ def test_each_house_is_evaluated_at_the_temperature_its_own_validation_chose(tmp
         played.append((env, tree, ticks))
         return [_eval([1], [10], [31]) for _ in ticks]
 
-    monkeypatch.setattr(exp4, "worlds", lambda house: house)
-    monkeypatch.setattr(exp4, "tree_for", lambda name, trained, env, mode="predict": (name, {}))
+    _fake_trees(monkeypatch)
     monkeypatch.setattr(exp4, "choose_temperature", choose)
     monkeypatch.setattr(exp4, "learned_params", lambda trained, i, mode, t: {"t": t})
     monkeypatch.setattr(exp4, "make_house_evaluator", make_evaluator)
     monkeypatch.setattr(exp4, "play_each", play)
     monkeypatch.setattr(exp4, "phase_tally", lambda tree: None)
-    trained = exp4.Trained(trainer=None, params={}, curves={}, steps=0, seconds=0.0)
+    trained = exp4.Trained(trainer=FAKE_TRAINER, params={}, curves={}, steps=0, seconds=0.0)
     exp4.run_experiment(tmp_path, budget="tiny", trained=trained, progress=False)
     assert validated == ["walls", "roof"]
     assert sorted(built) == sorted((t, h) for t in ("Manual", "Learned") for h in ("walls", "roof"))
@@ -693,7 +706,8 @@ def test_house_validation_plays_each_seeds_learned_tree_on_the_roofs_validation_
     params = stack_seeds(per_seed)
     scores = validation.make_score(trainer)(params)
     roof = exp4.worlds(exp4.VALIDATION_HOUSE)
-    assert made == [(roof.params.blueprint_cells.shape, 3, 50, None)]
+    assert [m[:3] for m in made] == [(roof.params.blueprint_cells.shape, 3, 50)]
+    assert made[0][3] is not None  # the table's program: phase_tally's tallies too
     np.testing.assert_allclose(scores, [exp4.house_score(*built[i], 50) for i in (0, 1)])
     assert scores[0] > scores[1]  # as many finished, in fewer steps
     for i, (tick, k) in enumerate(played):
@@ -717,28 +731,33 @@ def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_
     record = ValidationRecord(np.asarray([4, 8]), np.asarray([[0.2, 0.5], [0.4, 0.1]]),
                               np.asarray([1, 0]))
 
-    def house_validation(b, key, missions, max_steps):
+    def house_validation(b, key, missions, max_steps, evaluator):
         seen["validation"] = (b, jax.random.key_data(key).tolist(), missions, max_steps)
+        seen["validation run"] = evaluator(FAKE_TRAINER)  # as make_score does while training
         return "validation"
-
-    class Config:
-        steps_per_update = 64
 
     def train(b, keys, log_dir, progress, validation):
         seen["train"] = validation
-        trainer = type("T", (), {"config": Config()})()
-        return exp4.Trained(trainer=trainer, params={}, curves={}, steps=512, seconds=1.0,
+        return exp4.Trained(trainer=FAKE_TRAINER, params={}, curves={}, steps=512, seconds=1.0,
                             seeds=2, validation=record)
+
+    built, played = [], []
+
+    def make_evaluator(tree, env, missions, max_steps, tally):
+        built.append((tree, env))
+        return ("run", tree, env)
+
+    def play(run, ticks, key):
+        played.append(run)
+        return [_eval([1], [10], [31]) for _ in ticks]
 
     monkeypatch.setattr(exp4, "house_validation", house_validation)
     monkeypatch.setattr(exp4, "train", train)
     monkeypatch.setattr(exp4, "save_policies", lambda out, trained: seen.update(saved=trained))
-    monkeypatch.setattr(exp4, "worlds", lambda house: house)
-    monkeypatch.setattr(exp4, "tree_for", lambda name, trained, env, mode="predict": (name, {}))
+    _fake_trees(monkeypatch)
     monkeypatch.setattr(exp4, "learned_params", lambda trained, i, mode, t: {"t": t})
-    monkeypatch.setattr(exp4, "make_house_evaluator", lambda *a: None)
-    monkeypatch.setattr(exp4, "play_each", lambda run, ticks, key: [_eval([1], [10], [31])
-                                                                   for _ in ticks])
+    monkeypatch.setattr(exp4, "make_house_evaluator", make_evaluator)
+    monkeypatch.setattr(exp4, "play_each", play)
     monkeypatch.setattr(exp4, "phase_tally", lambda tree: None)
     exp4.run_experiment(tmp_path, budget=budget, progress=False, seeds=2, missions=5,
                         max_steps=40, temperature=2.0)
@@ -747,6 +766,10 @@ def test_run_experiment_trains_with_the_house_validation_and_reports_the_picked_
             == jax.random.key_data(k_validate).tolist())
     assert seen["validation"] == (budget, jax.random.key_data(k_validate).tolist(), 5, 40)
     assert seen["train"] == "validation"
+    # the validation plays the Learned roof's evaluator the table plays: compiled once
+    assert seen["validation run"] == ("run", "Learned", exp4.VALIDATION_HOUSE)
+    assert sorted(built) == sorted((t, h) for t in ("Manual", "Learned") for h in exp4.HOUSES)
+    assert seen["validation run"] in played
     assert seen["saved"].validation is record  # the trained nodes are saved
     v = json.loads((tmp_path / "table.json").read_text())["meta"]["validation"]
     assert (v["house"], v["missions"], v["temperature"]) == (

@@ -529,13 +529,26 @@ def house_score(built: np.ndarray, steps: np.ndarray, max_steps: int) -> float:
     return float(np.mean(built)) - censored / (len(built) + 1)
 
 
+def learned_evaluator(trainer: TreeTrainer, house: str, missions: int,
+                      max_steps: int) -> Evaluator:
+    """The Learned tree's evaluator over `missions` missions of `house`, with `phase_tally`'s
+    tallies: the table's program, so validation and the table can share one compile."""
+    env = worlds(house)
+    tree = compile_house(learned_tree(), env, dict(trainer.tree.policies))
+    return make_house_evaluator(tree, env, missions, max_steps, phase_tally(tree))
+
+
 def house_validation(budget: Budget, key: jax.Array, missions: int, max_steps: int,
                      house: str = VALIDATION_HOUSE,
-                     temperature: Temperature = VALIDATION_TEMPERATURE) -> Validation | None:
+                     temperature: Temperature = VALIDATION_TEMPERATURE,
+                     evaluator: Callable[[TreeTrainer], Evaluator] | None = None
+                     ) -> Validation | None:
     """Validation during the house's training (`train.nodes.validation`): each seed's learned
     tree plays `missions` missions of `house` drawn from `key` (the validation missions, never
     the table's), acting as `budget.eval_mode` says at `temperature`, scored by `house_score`;
-    None when the budget validates nothing (`Budget.validation_episodes` 0)."""
+    None when the budget validates nothing (`Budget.validation_episodes` 0). `evaluator(trainer)`
+    gives the compiled evaluation to play (default `learned_evaluator`: `run_experiment` passes
+    the one its table plays)."""
     if not budget.validation_episodes:
         return None
     if house not in HOUSES:
@@ -543,9 +556,8 @@ def house_validation(budget: Budget, key: jax.Array, missions: int, max_steps: i
     check_temperature(temperature, "validation temperature")
 
     def make_score(trainer: TreeTrainer) -> Callable[[Any], np.ndarray]:
-        env = worlds(house)
-        tree = compile_house(learned_tree(), env, dict(trainer.tree.policies))
-        run = make_house_evaluator(tree, env, missions, max_steps)
+        run = (evaluator(trainer) if evaluator is not None
+               else learned_evaluator(trainer, house, missions, max_steps))
 
         def score(params: Mapping[str, Any]) -> np.ndarray:
             seeds = int(jax.tree.leaves(params)[0].shape[0])
@@ -835,9 +847,27 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     if trained is not None and trained.seeds != seeds:
         raise ExperimentError(f"trained has {trained.seeds} seed(s), seeds={seeds}")
     k_eval, k_validate = eval_key(seed), validation_key(seed)
+    evaluators: dict[tuple[str, str], Evaluator] = {}
+
+    def evaluator(name: str, house: str, trainer: TreeTrainer | None = None) -> Evaluator:
+        # one compiled evaluation per tree and house, shared by the validations and the table;
+        # Learned's is built from `trainer` while it trains, else from the trained tree
+        if (name, house) not in evaluators:
+            if name == "Manual":
+                env = worlds(house)
+                tree, _ = tree_for(name, None, env)
+                evaluators[name, house] = make_house_evaluator(tree, env, missions,
+                                                               int(max_steps), phase_tally(tree))
+            else:
+                evaluators[name, house] = learned_evaluator(trainer or trained.trainer, house,
+                                                            missions, int(max_steps))
+        return evaluators[name, house]
+
     if trained is None:
-        trained = train(budget, train_keys(seed, seeds), out / "logs", progress,
-                        house_validation(budget, k_validate, missions, int(max_steps)))
+        validating = house_validation(
+            budget, k_validate, missions, int(max_steps),
+            evaluator=lambda trainer: evaluator("Learned", VALIDATION_HOUSE, trainer))
+        trained = train(budget, train_keys(seed, seeds), out / "logs", progress, validating)
         save_policies(out, trained)
     meta["training_steps"] = trained.steps
     meta["train_seconds"] = round(trained.seconds, 1)
@@ -846,16 +876,6 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
                                                 trained.trainer.config.steps_per_update),
                               "missions": missions, "house": VALIDATION_HOUSE,
                               "temperature": VALIDATION_TEMPERATURE}
-    evaluators: dict[tuple[str, str], tuple[SimWorlds, CompiledTree, Any, Evaluator]] = {}
-
-    def evaluator(name: str, house: str) -> tuple[SimWorlds, CompiledTree, Any, Evaluator]:
-        # one compiled evaluation per tree and house, shared by validation and the table
-        if (name, house) not in evaluators:
-            env = worlds(house)
-            tree, params = tree_for(name, trained, env, budget.eval_mode)
-            evaluators[name, house] = env, tree, params, make_house_evaluator(
-                tree, env, missions, int(max_steps), phase_tally(tree))
-        return evaluators[name, house]
 
     temperatures: dict[str, Temperature] = {}
     if budget.eval_mode == "predict":
@@ -863,7 +883,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
         for house in houses:
             chosen = temperature
             if chosen is None:
-                _, _, _, run = evaluator("Learned", house)
+                run = evaluator("Learned", house)
                 chosen, tried = choose_temperature(
                     run, lambda i, t: learned_params(trained, i, "predict", t),
                     trained.seeds, k_validate, max_steps, temperature_grid(),
@@ -882,9 +902,9 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
     rows = []
     for house in houses:
         for name in CONFIGURATIONS:
-            _, _, params, run = evaluator(name, house)
+            run = evaluator(name, house)
             if name == "Manual":
-                tick = [params]
+                tick = [{}]
             else:
                 at = temperatures.get(house, EVAL_TEMPERATURE)
                 tick = [learned_params(trained, i, budget.eval_mode, at)
@@ -901,7 +921,7 @@ def run_experiment(out_dir: str | Path, budget: str | Budget = "full", seed: int
 
 __all__ = [
     "CONFIGURATIONS", "EVAL_STEPS", "VALIDATION_HOUSE", "VALIDATION_TEMPERATURE",
-    "house_score", "house_validation", "NODES", "load_trained", "policy_file",
+    "house_score", "house_validation", "learned_evaluator", "NODES", "load_trained", "policy_file",
     "save_policies", "EVAL_TEMPERATURE", "EVAL_TEMPERATURES", "HOUSE_OBJECTIVES",
     "NODE_TEMPERATURES",
     "OBJECTIVES", "PHASES", "Temperature", "phase_tally", "phase_ticks", "phases_markdown",
