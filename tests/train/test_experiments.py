@@ -104,21 +104,34 @@ def test_evaluation_params_say_how_each_node_acts():
 
 
 def test_fight_validation_scores_each_seed_as_the_table_evaluates_it_on_other_missions():
+    from train.nodes.evaluate import shared_evaluators
     from train.nodes.seeds import stack_seeds
     from train.nodes.trainer import make_tree_trainer
+    from train.thesis.rewards import fight_reward
 
     assert ex.fight_validation(budget_of("tiny"), jax.random.key(0)) is None  # 0 missions
     budget = replace_budget("tiny", validation_episodes=3)
     trainer = make_tree_trainer(ex.learning_setup(ex.configuration("DQN 5 obs"), budget))
     params = stack_seeds([trainer.init_params(jax.random.key(s)) for s in (0, 1)])
     eval_key = jax.random.key(4)
-    validation = ex.fight_validation(budget, eval_key)
+    built = []
+
+    def counted(tree, n):  # shared_evaluators, recording each program it hands out
+        built.append((tree, n, shared(tree, n)))
+        return built[-1][2]
+    shared = shared_evaluators(trainer.setup.env, fight_reward)
+    validation = ex.fight_validation(budget, eval_key, evaluators=counted)
     assert validation.schedule == budget.validation_schedule()
     scores = validation.make_score(trainer)(params)
     missions = jax.random.fold_in(eval_key, ex.VALIDATION_STREAM)
     played = ex.evaluate_policies(trainer, params, 3, missions, budget.eval_mode)
     np.testing.assert_allclose(scores, [e.reward.mean() for e in played], rtol=1e-6)
     assert not np.array_equal(jax.random.key_data(missions), jax.random.key_data(eval_key))
+    # the table's evaluation through the same evaluators plays validation's compiled program
+    again = ex.evaluate_policies(trainer, params, 3, missions, budget.eval_mode,
+                                 evaluators=counted)
+    assert [b[:2] for b in built] == [(trainer.tree, 3)] * 2 and built[0][2] is built[1][2]
+    np.testing.assert_array_equal([e.reward for e in again], [e.reward for e in played])
 
 
 def test_experiments_2_and_3_evaluate_at_experiment_1s_temperature():

@@ -14,7 +14,7 @@ from train.io.checkpoint import ConfigMismatchError
 from train.io.run import NonFiniteError
 from train.nodes import probes as tp
 from train.nodes import seeds as sd
-from train.nodes.evaluate import evaluate_tree
+from train.nodes.evaluate import evaluate_tree, shared_evaluators
 from train.nodes.learners import NodeLearner
 from train.nodes.trainer import TreeConfig, TreeLearningSetup, train_tree
 
@@ -113,6 +113,14 @@ def test_evaluate_seeds_matches_evaluating_each_seed(together):
                               tp.hit_reward, 6, key)
         for field in ev._fields:
             np.testing.assert_array_equal(getattr(ev, field), getattr(alone, field))
+    # one program per (tree, missions), handed out again; evaluate_seeds plays it as its own
+    get = shared_evaluators(WORLD, tp.hit_reward)
+    assert get(trainer.tree, 6) is get(trainer.tree, 6)
+    assert get(trainer.tree, 4) is not get(trainer.tree, 6)
+    shared = sd.evaluate_seeds(trainer.tree, tick, WORLD, tp.hit_reward, 6, key,
+                               evaluate=get(trainer.tree, 6))
+    for a, b in zip(shared, together, strict=True):
+        np.testing.assert_array_equal(a.reward, b.reward)
     pooled = sd.pool_evaluations(together)
     assert len(pooled.reward) == 12
     back = sd.unpool(pooled, 2)

@@ -8,6 +8,7 @@ when that mission ends (or at the time limit), and the loop stops when all have 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -103,6 +104,26 @@ def make_evaluator(tree: CompiledTree, env: WorldEnv, reward_fn: RewardFn, n_epi
     return evaluate
 
 
+Evaluate = Callable[[Any, jax.Array], tuple[jax.Array, ...]]
+"""`make_evaluator`'s jitted `evaluate(params, key) -> (reward, health, steps, terminated)`."""
+
+
+def shared_evaluators(env: WorldEnv, reward_fn: RewardFn, max_steps: int | None = None,
+                      reset: Any = None) -> Callable[[CompiledTree, int], Evaluate]:
+    """`get(tree, n_episodes)`: `make_evaluator` of a tree over n missions in `env`, built on
+    the first call and returned again after, so a row's validation and its table, which play
+    the same tree over as many missions, trace and compile one program."""
+    built: dict[tuple[int, int], tuple[CompiledTree, Evaluate]] = {}
+
+    def get(tree: CompiledTree, n_episodes: int) -> Evaluate:
+        key = (id(tree), int(n_episodes))
+        if key not in built:  # the tree is kept beside its program, so its id stays its own
+            built[key] = tree, make_evaluator(tree, env, reward_fn, int(n_episodes), max_steps,
+                                              reset)
+        return built[key][1]
+    return get
+
+
 def evaluate_tree(tree: CompiledTree, params: Any, env: WorldEnv, reward_fn: RewardFn,
                   n_episodes: int, key: jax.Array, max_steps: int | None = None,
                   reset: Any = None) -> EvalResult:
@@ -126,4 +147,5 @@ def evaluate_learned(trainer: Any, params: Any, reward_fn: RewardFn, n_episodes:
                          reward_fn, n_episodes, key, max_steps)
 
 
-__all__ = ["EvalResult", "evaluate_learned", "evaluate_tree", "make_evaluator"]
+__all__ = ["EvalResult", "Evaluate", "evaluate_learned", "evaluate_tree", "make_evaluator",
+           "shared_evaluators"]

@@ -28,7 +28,7 @@ import numpy as np
 
 from train.io.metrics import metric_prefix
 from train.io.run import run_training
-from train.nodes.evaluate import EvalResult, make_evaluator
+from train.nodes.evaluate import EvalResult, Evaluate, make_evaluator
 from train.nodes.rewards import RewardFn
 from train.nodes.trainer import TreeLearningSetup, TreeTrainer, prepare_run
 from train.nodes.validation import BEST_NAME, BestParams, Validation, ValidationRecord
@@ -240,16 +240,18 @@ def train_seeds(
 
 def evaluate_seeds(tree: Any, tick_params: Any, env: Any, reward_fn: RewardFn,
                    n_episodes: int, key: jax.Array, max_steps: int | None = None,
-                   reset: Any = None) -> list[EvalResult]:
+                   reset: Any = None, evaluate: Evaluate | None = None) -> list[EvalResult]:
     """`train.nodes.evaluate.evaluate_tree` of every seed's tick parameters (`tick_params`
     with a leading seed axis) on the same `n_episodes` missions (one `key` for all seeds).
     One evaluator, compiled once, runs seed after seed, so each seed's result is exactly what
-    evaluating it alone gives. Returns one `EvalResult` per seed."""
+    evaluating it alone gives; `evaluate`, when given, is that evaluator already built for
+    these arguments (`train.nodes.evaluate.shared_evaluators`). One `EvalResult` per seed."""
     leaves = jax.tree.leaves(tick_params)
     if not leaves:
         raise SeedError("evaluate_seeds: tick_params has no arrays to read the seed axis from")
     seeds = int(leaves[0].shape[0])
-    evaluate = make_evaluator(tree, env, reward_fn, n_episodes, max_steps, reset)
+    if evaluate is None:
+        evaluate = make_evaluator(tree, env, reward_fn, n_episodes, max_steps, reset)
     out = []
     for i in range(seeds):
         reward, health, steps, terminated = jax.device_get(

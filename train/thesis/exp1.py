@@ -46,7 +46,7 @@ from train.algos.dqn import DQNConfig
 from train.algos.ppo import PPOConfig
 from train.envs.worlds import SimWorlds
 from train.io.checkpoint import read_checkpoint_info, save_params
-from train.nodes.evaluate import EvalResult, evaluate_tree, make_evaluator
+from train.nodes.evaluate import EvalResult, Evaluate, evaluate_tree, shared_evaluators
 from train.nodes.learners import NodeLearner
 from train.nodes.seeds import (
     evaluate_seeds,
@@ -387,13 +387,14 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
     keys = split_keys(as_seed_keys(key), 2)
     k_train, k_eval = keys[:, 0], keys[0, 1]
     log_dir = None if out_dir is None else Path(out_dir) / "logs" / config.slug
+    evaluators = shared_evaluators(setup.env, fight_reward)  # validation's and the table's
     start = time.perf_counter()
     result = train_seeds(setup, k_train, log_dir=log_dir, progress=progress,
-                         validation=fight_validation(budget, k_eval))
+                         validation=fight_validation(budget, k_eval, evaluators=evaluators))
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
     evaluations = evaluate_policies(result.trainer, result.params, budget.eval_episodes,
-                                    k_eval, budget.eval_mode)
+                                    k_eval, budget.eval_mode, evaluators=evaluators)
     if out_dir is not None:
         ckpt = Path(out_dir) / "checkpoints"
         ckpt.mkdir(parents=True, exist_ok=True)
@@ -414,17 +415,22 @@ test missions, and the training and test keys stay what they are without validat
 
 
 def fight_validation(budget: Budget, eval_key: jax.Array, missions: int | None = None,
-                     reset: Any = None) -> Validation | None:
+                     reset: Any = None,
+                     evaluators: Callable[[Any, int], Evaluate] | None = None
+                     ) -> Validation | None:
     """The validation of a fighting row (`Budget.validation_episodes` missions, or `missions`,
     reset by `reset`), scored by the mean of Table 2's reward with the nodes acting as in the
-    table's evaluation; None when the budget validates nothing."""
+    table's evaluation; None when the budget validates nothing. `evaluators`
+    (`train.nodes.evaluate.shared_evaluators` of the trainer's env, Table 2's reward and the
+    same reset) lets the table play the program validation compiled."""
     if not budget.validation_episodes:
         return None
     n = int(missions or budget.validation_episodes)
     key = jax.random.fold_in(eval_key, VALIDATION_STREAM)
 
     def make_score(trainer: TreeTrainer) -> Callable[[Any], np.ndarray]:
-        evaluate = make_evaluator(trainer.tree, trainer.setup.env, fight_reward, n, reset=reset)
+        get = evaluators or shared_evaluators(trainer.setup.env, fight_reward, reset=reset)
+        evaluate = get(trainer.tree, n)
 
         def score(params: Mapping[str, Any]) -> np.ndarray:
             tick = jax.vmap(lambda p: evaluation_params(trainer, p, budget.eval_mode,
@@ -504,11 +510,16 @@ def evaluate_policy(trainer: TreeTrainer, params: Mapping[str, Any], n_episodes:
 
 def evaluate_policies(trainer: TreeTrainer, params: Mapping[str, Any], n_episodes: int,
                       key: jax.Array, mode: str = "predict",
-                      temperature: float = EXP1_TEMPERATURE) -> list[EvalResult]:
+                      temperature: float = EXP1_TEMPERATURE,
+                      evaluators: Callable[[Any, int], Evaluate] | None = None
+                      ) -> list[EvalResult]:
     """`evaluate_policy` of every seed's parameters (`params` with a leading seed axis) on the
-    same missions (`train.nodes.seeds.evaluate_seeds`); one result per seed."""
+    same missions (`train.nodes.seeds.evaluate_seeds`, through `evaluators` when given, as
+    `fight_validation` takes them); one result per seed."""
     tick = jax.vmap(lambda p: evaluation_params(trainer, p, mode, temperature))(params)
-    return evaluate_seeds(trainer.tree, tick, trainer.setup.env, fight_reward, n_episodes, key)
+    run = None if evaluators is None else evaluators(trainer.tree, n_episodes)
+    return evaluate_seeds(trainer.tree, tick, trainer.setup.env, fight_reward, n_episodes, key,
+                          evaluate=run)
 
 
 def save_policy(path: str | Path, config: Configuration, trainer: TreeTrainer, params: Any,

@@ -16,7 +16,7 @@ import numpy as np
 
 from jaxbt import Node
 from train.envs.typed import rotation_reset, rotation_types
-from train.nodes.evaluate import EvalResult, evaluate_tree
+from train.nodes.evaluate import EvalResult, evaluate_tree, shared_evaluators
 from train.nodes.learners import NodeLearner
 from train.nodes.policies import export_policy
 from train.nodes.seeds import (
@@ -225,14 +225,16 @@ def evaluate(trainer_or_tree, params, worlds, n: int, key, typed: bool,
     return res, types
 
 
-def evaluate_all(trainer, params, worlds, n: int, key, typed: bool, mode: str = "as_trained"
-                 ) -> tuple[EvalResult, np.ndarray | None]:
+def evaluate_all(trainer, params, worlds, n: int, key, typed: bool, mode: str = "as_trained",
+                 evaluators=None) -> tuple[EvalResult, np.ndarray | None]:
     """`evaluate` of every seed of `params` (a leading seed axis) on the same missions,
-    pooled seed-major (with the types repeated per seed)."""
+    pooled seed-major (with the types repeated per seed); through `evaluators`
+    (`shared_evaluators` of `worlds` with `missions`' reset) when given."""
     total, reset, types = missions(worlds, n, typed)
     tick = jax.vmap(lambda p: tick_params(trainer, p, mode))(params)
+    run = None if evaluators is None else evaluators(trainer.tree, total)
     evaluations = evaluate_seeds(trainer.tree, tick, worlds, fight_reward, total, key,
-                                 reset=reset)
+                                 reset=reset, evaluate=run)
     return pool_evaluations(evaluations), (None if types is None
                                            else np.tile(types, len(evaluations)))
 
@@ -265,7 +267,8 @@ def train_row(config: TreeConfiguration, worlds, budget: Budget, key, out: Path 
     keys = split_keys(as_seed_keys(key), 2)
     k_train, k_eval = keys[:, 0], keys[0, 1]
     total, reset, _ = missions(worlds, budget.validation_episodes, typed)
-    validation = fight_validation(budget, k_eval, total, reset)
+    evaluators = shared_evaluators(worlds, fight_reward, reset=reset)  # validation's, table's
+    validation = fight_validation(budget, k_eval, total, reset, evaluators)
     start = time.perf_counter()
     result = train_seeds(s, k_train, progress=progress,
                          log_dir=None if out is None else out / "logs" / config.slug,
@@ -273,7 +276,7 @@ def train_row(config: TreeConfiguration, worlds, budget: Budget, key, out: Path 
     jax.block_until_ready(result.params)
     seconds = time.perf_counter() - start
     ev, types = evaluate_all(result.trainer, result.params, worlds, budget.eval_episodes,
-                             k_eval, typed, budget.eval_mode)
+                             k_eval, typed, budget.eval_mode, evaluators)
     for i in range(result.seeds):
         save_policies(out, config, result.trainer, result.seed_params(i), i)
     validation = validation_json(result.validation, budget,
