@@ -534,7 +534,7 @@ def learned_evaluator(trainer: TreeTrainer, house: str, missions: int,
     """The Learned tree's evaluator over `missions` missions of `house`, with `phase_tally`'s
     tallies: the table's program, so validation and the table can share one compile."""
     env = worlds(house)
-    tree = compile_house(learned_tree(), env, dict(trainer.tree.policies))
+    tree, _ = tree_for("Learned", None, env, policies=trainer.tree.policies)
     return make_house_evaluator(tree, env, missions, max_steps, phase_tally(tree))
 
 
@@ -625,11 +625,16 @@ def validation_key(seed: int = 0) -> jax.Array:
 
 def tree_for(configuration: str, trained: Trained | None, env: SimWorlds,
              mode: str = "predict", seed: int = 0,
-             temperature: Temperature = EVAL_TEMPERATURE) -> tuple[CompiledTree, Any]:
+             temperature: Temperature = EVAL_TEMPERATURE,
+             policies: Mapping[str, Any] | None = None) -> tuple[CompiledTree, Any]:
     """The compiled tree and tick parameters of a configuration (Learned's seed `seed`, acting
-    as `mode` says: `Budget.eval_mode`, DQN at `temperature`)."""
+    as `mode` says: `Budget.eval_mode`, DQN at `temperature`). Given the nodes' `policies`
+    (a trainer's, while it trains) Learned's tree is compiled without `trained`, and its
+    parameters are None."""
     if configuration == "Manual":
         return compile_house(manual_tree(), env), {}
+    if policies is not None:
+        return compile_house(learned_tree(), env, dict(policies)), None
     if trained is None:
         raise ExperimentError("the Learned configuration needs a trained tree")
     policies = dict(trained.trainer.tree.policies)
