@@ -61,6 +61,22 @@ def test_learning_setups_build_for_every_learned_row():
                 ex.learning_setup(c, "tiny")
 
 
+def test_ppo_multi_anneals_its_entropy_bonus_and_the_single_head_rows_keep_the_thesiss():
+    budget = budget_of("quick")
+    for c in ex.EXP1:
+        if c.kind != "ppo":
+            continue
+        cfg = ex.learning_setup(c, budget).learners["Fight"].algorithm
+        start, end = ex.PPO_ENTROPY_BONUS.get(c.actions, (0.01, None))
+        assert (cfg.ent_coef, cfg.ent_coef_final) == (start, end), c.name
+        last = cfg.total_grad_steps
+        # the schedule spans the node's run: the rate's anneal and the bonus's end together
+        assert cfg.total_timesteps == budget.total_steps
+        assert float(cfg.entropy_coef(np.int32(last))) == pytest.approx(
+            start if end is None else end)
+    assert ex.PPO_ENTROPY_BONUS["multi"][0] > ex.PPO_ENTROPY_BONUS["multi"][1]
+
+
 def test_fast_dqn_settings_learn_from_the_unscaled_reward_at_replay_ratio_2():
     budget = replace_budget("quick", num_worlds=1024, pool_size=64)
     setup = ex.learning_setup(ex.configuration("DQN 5 obs"), budget, dqn_settings="fast")

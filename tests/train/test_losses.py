@@ -1,6 +1,7 @@
 """Loss pieces against hand-worked values, and the DQN loss against a direct recomputation."""
 
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -127,3 +128,55 @@ def test_dqn_gradient_treats_the_target_as_a_constant(double_q):
     want = jax.grad(by_hand)(params)
     for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-5, atol=1e-7)
+
+
+def test_entropy_bonus_schedule_by_hand():
+    from train.algos.ppo import PPOConfig
+
+    # 4 envs x 8 steps = 32 samples an update, 64 steps -> 2 updates x 2 epochs x 2 = 8 steps.
+    cfg = PPOConfig(total_timesteps=64, num_envs=4, n_steps=8, num_minibatches=2,
+                    update_epochs=2, ent_coef=0.2, ent_coef_final=0.0)
+    assert cfg.total_grad_steps == 8
+    got = [float(cfg.entropy_coef(jnp.asarray(s))) for s in (0, 2, 4, 8, 12)]
+    np.testing.assert_allclose(got, [0.2, 0.15, 0.1, 0.0, 0.0], atol=1e-7)
+    assert cfg.replace(ent_coef_final=None).entropy_coef(jnp.asarray(4)) == 0.2
+
+
+def test_ppo_update_anneals_its_entropy_bonus_by_gradient_steps():
+    # The update at gradient step s of a schedule equals the update of a constant bonus at the
+    # schedule's value for s: 0.2 at the start, 0.1 half way, 0 at the end.
+    from train.algos.learner import Batch
+    from train.algos.ppo import PPOConfig
+
+    spec = ActionSpec((3, 2), scalar=False)
+    cfg = PPOConfig(total_timesteps=64, num_envs=4, n_steps=8, num_minibatches=2,
+                    update_epochs=2, ent_coef=0.2, ent_coef_final=0.0, widths=(8,),
+                    # smooth in the parameters (no clipping; eps >> |g|, so Adam flips no signs),
+                    # so float rounding in the schedule cannot flip a sample across a clip edge
+                    learning_rate=0.5, anneal_lr=False, adam_eps=1.0, clip_eps=1e3,
+                    clip_value=None, max_grad_norm=1e6)
+    t, n = 8, 4
+    k = jax.random.split(jax.random.key(3), 6)
+    tr = Transition(
+        obs=jax.random.normal(k[0], (t, n, 5)),
+        action=jnp.stack([jax.random.randint(k[1], (t, n), 0, 3),
+                          jax.random.randint(k[2], (t, n), 0, 2)], -1),
+        reward=jax.random.normal(k[3], (t, n)), terminated=jnp.zeros((t, n), bool),
+        truncated=jnp.zeros((t, n), bool), next_obs=jax.random.normal(k[4], (t, n, 5)),
+        mask=jnp.ones((t, n, 5), bool), next_mask=jnp.ones((t, n, 5), bool))
+    extras = {"log_prob": jnp.full((t, n), -1.5), "value": jnp.zeros((t, n))}
+    valid = jnp.ones((t, n), bool).at[0, 0].set(False)
+    scheduled = cfg.learner(spec, 5)
+    state = scheduled.init(jax.random.key(0))
+
+    def params_after(learner, grad_steps):
+        s = state.replace(grad_steps=jnp.asarray(grad_steps, jnp.int32))
+        new, _ = learner.update(s, Batch(tr, extras, valid), jax.random.key(1), 0, 32)
+        return jax.flatten_util.ravel_pytree(new.params)[0]
+
+    for steps, coef in ((0, 0.2), (4, 0.1), (8, 0.0)):
+        constant = cfg.replace(ent_coef=coef, ent_coef_final=None).learner(spec, 5)
+        np.testing.assert_allclose(params_after(scheduled, steps), params_after(constant, steps),
+                                   atol=1e-5)
+    ends = np.abs(params_after(scheduled, 0) - params_after(scheduled, 8)).max()
+    assert ends > 1e-3, ends

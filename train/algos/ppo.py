@@ -39,6 +39,7 @@ class PPOConfig:
     clip_eps: float = 0.2
     clip_value: float | None = 0.2  # None: unclipped value loss
     ent_coef: float = 0.01
+    ent_coef_final: float | None = None  # anneal the bonus linearly to this over the run
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     adam_eps: float = 1e-5
@@ -91,6 +92,18 @@ class PPOConfig:
             raise ValueError("transitions spanning several ticks (option credit) need DQN; "
                              "PPO's GAE works tick by tick")
         return PPO(self, spec, obs_size)
+
+    @property
+    def total_grad_steps(self) -> int:
+        return self.num_updates * self.update_epochs * self.num_minibatches
+
+    def entropy_coef(self, grad_steps: jax.Array) -> jax.Array | float:
+        """The entropy bonus after `grad_steps` gradient steps: `ent_coef`, or annealed linearly
+        to `ent_coef_final` over the run's gradient steps as `anneal_lr` anneals the rate."""
+        if self.ent_coef_final is None:
+            return self.ent_coef
+        frac = jnp.clip(grad_steps / self.total_grad_steps, 0.0, 1.0)
+        return self.ent_coef + (self.ent_coef_final - self.ent_coef) * frac
 
     def replace(self, **changes: Any) -> PPOConfig:
         return replace(self, **changes)
@@ -146,8 +159,7 @@ def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
     (up to the global norm's summation order) in a handful of ops instead of a few per leaf,
     which is what a small MLP's update costs on a CPU (the train benchmark profiles both)."""
     if config.anneal_lr:
-        steps = config.num_updates * config.update_epochs * config.num_minibatches
-        lr = optax.linear_schedule(config.learning_rate, 0.0, steps)
+        lr = optax.linear_schedule(config.learning_rate, 0.0, config.total_grad_steps)
     else:
         lr = config.learning_rate
     tx = optax.chain(
@@ -181,8 +193,10 @@ def ppo_loss(
     spec: ActionSpec,
     config: PPOConfig,
     batch: dict[str, jax.Array],
+    ent_coef: jax.Array | float | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """The PPO objective on one minibatch of flat samples: policy + vf_coef * value - ent * H."""
+    """The PPO objective on one minibatch of flat samples: policy + vf_coef * value - ent * H
+    (`ent_coef` overrides the config's bonus, for a schedule)."""
     logits, values = network.apply(params, batch["obs"])
     logits = networks.apply_mask(logits, batch["mask"])
     weights = batch.get("weights")
@@ -196,7 +210,9 @@ def ppo_loss(
     v_loss = losses.value_loss(values, batch["value"], batch["returns"], config.clip_value,
                                weights)
     ent = losses.weighted_mean(networks.entropy(spec, logits), weights)
-    total = pg_loss + config.vf_coef * v_loss - config.ent_coef * ent
+    if ent_coef is None:
+        ent_coef = config.ent_coef
+    total = pg_loss + config.vf_coef * v_loss - ent_coef * ent
     return total, {
         "loss": total, "policy_loss": pg_loss, "value_loss": v_loss, "entropy": ent,
         "approx_kl": approx_kl, "clip_frac": clip_frac,
@@ -213,6 +229,7 @@ def update_from_rollout(
     rollout: Rollout,
     key: jax.Array,
     contiguous: bool = False,
+    ent_coef: jax.Array | float | None = None,
 ) -> tuple[Any, Any, dict[str, jax.Array]]:
     """GAE, then `update_epochs` epochs of `num_minibatches` shuffled minibatches.
 
@@ -220,6 +237,7 @@ def update_from_rollout(
     the behaviour policy produced. `contiguous=True` promises that next_obs[t] is obs[t + 1]
     unless step t ended, and that `params` are the behaviour policy's: then the critic runs only
     on the last step's next_obs (and on all of them only when an episode was truncated).
+    `ent_coef` overrides the config's entropy bonus (`PPOConfig.entropy_coef`'s schedule).
     Metrics are minibatch means.
     """
     tr = rollout.transition
@@ -243,7 +261,7 @@ def update_from_rollout(
 
     def minibatch_step(carry, mb):
         params, opt_state = carry
-        (_, metrics), grads = grad_fn(params, network, spec, config, mb)
+        (_, metrics), grads = grad_fn(params, network, spec, config, mb, ent_coef)
         updates, opt_state = tx.update(grads, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), metrics
 
@@ -321,11 +339,12 @@ class PPO:
         cfg = self.config
         tr = batch.transition
         steps = cfg.update_epochs * cfg.num_minibatches
+        ent_coef = cfg.entropy_coef(state.grad_steps)
         if batch.valid is None:
             rollout = Rollout(tr, batch.extras["log_prob"], batch.extras["value"])
             params, opt_state, metrics = update_from_rollout(
                 self.network, self.spec, cfg, self.tx, state.params, state.opt_state, rollout,
-                key, contiguous=True)
+                key, contiguous=True, ent_coef=ent_coef)
             seen = state.seen + tr.reward.size
             grad_steps = state.grad_steps + steps
         else:
@@ -335,7 +354,7 @@ class PPO:
                               valid.astype(jnp.float32))
             params, opt_state, metrics = update_from_rollout(
                 self.network, self.spec, cfg, self.tx, state.params, state.opt_state, rollout,
-                key)
+                key, ent_coef=ent_coef)
             # A chunk with none of the learner's steps teaches nothing: keep the old state.
             any_valid = valid.any()
             params = jax.tree.map(lambda n, o: jnp.where(any_valid, n, o), params, state.params)

@@ -279,12 +279,21 @@ def dqn_fast_algorithm(budget: Budget) -> DQNConfig:
         exploration_fraction=0.05, exploration_final_eps=0.05, double_q=False, dueling=False)
 
 
-def ppo_algorithm(budget: Budget) -> PPOConfig:
+PPO_ENTROPY_BONUS: dict[str, tuple[float, float | None]] = {"multi": (0.2, 0.01)}
+"""The PPO node's entropy bonus per action set where it is not the thesis's constant 0.01:
+(start, end), annealed linearly over the run. With the constant, PPO multi's seeds stalled at
+a near-uniform policy that never kills far more often; on the single-head rows the annealed
+bonus lowered the reward (docs/results.md, "Session 20")."""
+
+
+def ppo_algorithm(budget: Budget, actions: str = "9 actions") -> PPOConfig:
     """PPO for many worlds: the thesis's 64-64 MLP (tanh), 4 epochs of 4 minibatches per
-    rollout chunk, entropy bonus 0.01."""
+    rollout chunk, the entropy bonus 0.01 or the action set's `PPO_ENTROPY_BONUS`."""
+    start, end = PPO_ENTROPY_BONUS.get(actions, (0.01, None))
     return PPOConfig(
         num_minibatches=4, update_epochs=4, learning_rate=3e-4, anneal_lr=True, gamma=0.99,
-        gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01, widths=(64, 64), activation="tanh",
+        gae_lambda=0.95, clip_eps=0.2, ent_coef=start, ent_coef_final=end, widths=(64, 64),
+        activation="tanh",
         total_timesteps=budget.total_steps, num_envs=budget.num_worlds,
         n_steps=budget.ppo_rollout_steps,
     )
@@ -310,7 +319,7 @@ def learning_setup(config: Configuration, budget: str | Budget,
         algorithm = dqn_fast_algorithm(budget) if fast else dqn_algorithm(budget)
         scale = FAST_DQN_REWARD_SCALE if fast else DQN_REWARD_SCALE
     else:
-        algorithm, scale = ppo_algorithm(budget), 1.0
+        algorithm, scale = ppo_algorithm(budget, config.actions), 1.0
     return TreeLearningSetup(
         tree=config.tree(), env=worlds or exp1_worlds(),
         learners={FIGHT_NODE: NodeLearner(algorithm, reward=fight_reward,
@@ -634,7 +643,8 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
 
 __all__ = [
     "DQN_REPLAY_RATIO", "DQN_REWARD_SCALE", "DQN_SETTINGS", "EXP1", "EXP1_TEMPERATURE",
-    "EXPERIMENTS", "FAST_DQN_REWARD_SCALE", "FIGHT_NODE", "KINDS", "PREDICT_TEMPERATURE",
+    "EXPERIMENTS", "FAST_DQN_REWARD_SCALE", "FIGHT_NODE", "KINDS", "PPO_ENTROPY_BONUS",
+    "PREDICT_TEMPERATURE",
     "THESIS_MEAN_REWARD", "Configuration", "ConfigurationResult", "configuration",
     "as_seed_keys", "check_temperature", "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed",
     "evaluate_policies", "evaluate_policy", "evaluation_params", "experiment_configurations",
