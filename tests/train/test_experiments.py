@@ -67,14 +67,15 @@ def test_ppo_multi_anneals_its_entropy_bonus_and_the_single_head_rows_keep_the_t
         if c.kind != "ppo":
             continue
         cfg = ex.learning_setup(c, budget).learners["Fight"].algorithm
-        start, end = ex.PPO_ENTROPY_BONUS.get(c.actions, (0.01, None))
+        # the values measured in docs/results.md "Session 20", not a copy of the lookup
+        start, end = (0.2, 0.01) if c.name == "PPO multi" else (0.01, None)
         assert (cfg.ent_coef, cfg.ent_coef_final) == (start, end), c.name
         last = cfg.total_grad_steps
         # the schedule spans the node's run: the rate's anneal and the bonus's end together
         assert cfg.total_timesteps == budget.total_steps
         assert float(cfg.entropy_coef(np.int32(last))) == pytest.approx(
             start if end is None else end)
-    assert ex.PPO_ENTROPY_BONUS["multi"][0] > ex.PPO_ENTROPY_BONUS["multi"][1]
+        assert float(cfg.entropy_coef(np.int32(0))) == pytest.approx(start)
 
 
 def test_fast_dqn_settings_learn_from_the_unscaled_reward_at_replay_ratio_2():
