@@ -1,6 +1,6 @@
-"""Shared test setup: a persistent JAX compilation cache, the --slow option, the xdist
-scheduler that balances `--dist loadfile` (tests/_schedule.py), and with
-`JAXBT_COMPILE_LOG=FILE` a JSON line per XLA compile (test, program, seconds, cache hit)."""
+"""Shared test setup: a persistent JAX compilation cache, XLA's backend at optimisation level 1,
+the --slow option, the xdist scheduler that balances `--dist loadfile` (tests/_schedule.py), and
+with `JAXBT_COMPILE_LOG=FILE` a JSON line per XLA compile (test, program, seconds, cache hit)."""
 
 import json
 import os
@@ -10,6 +10,14 @@ import pytest
 
 os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "jax"))
+
+# A cold suite spends most of its time in XLA's backend compiling programs it then runs briefly.
+# Level 1 (the default is 2) compiles them faster and runs them about as fast, with the same IEEE
+# arithmetic (no fast math). Set before JAX starts its backend, so the notebooks' kernels and the
+# tests' subprocesses inherit it; a level given in XLA_FLAGS wins.
+if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = " ".join(
+        [*os.environ.get("XLA_FLAGS", "").split(), "--xla_backend_optimization_level=1"])
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
