@@ -15,9 +15,9 @@ os.environ.setdefault(
 # Level 1 (the default is 2) compiles them faster and runs them about as fast, with the same IEEE
 # arithmetic (no fast math). Set before JAX starts its backend, so the notebooks' kernels and the
 # tests' subprocesses inherit it; a level given in XLA_FLAGS wins.
-if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = " ".join(
-        [*os.environ.get("XLA_FLAGS", "").split(), "--xla_backend_optimization_level=1"])
+_xla_flags = os.environ.get("XLA_FLAGS", "")
+if "--xla_backend_optimization_level" not in _xla_flags:
+    os.environ["XLA_FLAGS"] = f"{_xla_flags} --xla_backend_optimization_level=1".strip()
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
