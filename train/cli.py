@@ -42,6 +42,8 @@ def _budget(args: argparse.Namespace, default: str, named: Any = None) -> Any:
         changes["eval_mode"] = args.eval_mode
     if getattr(args, "validate", None) is not None:
         changes["validation_episodes"] = args.validate
+    if getattr(args, "retries", None) is not None:
+        changes["retries"] = args.retries
     return replace_budget((named or budget_of)(name), **changes)
 
 
@@ -373,6 +375,10 @@ def _budget_options(p: argparse.ArgumentParser, default: str) -> None:
                    help="play N validation missions at points of the run's second half and "
                    "keep each seed's best parameters (0: keep the last; see "
                    "Budget.validation_episodes; exp4 plays as many as its table, --episodes)")
+    p.add_argument("--retries", type=int, default=None, metavar="N",
+                   help="train a fighting row's seed again from a fresh key, up to N times, "
+                   "while its best validation score is below exp1.STALLED_SCORE (see "
+                   "Budget.retries; Experiments 1 and 2 only)")
     p.add_argument("--sim-defaults", action="store_true",
                    help="the simulator's own skeleton_arena, without EXP1_OVERRIDES")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

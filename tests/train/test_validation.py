@@ -85,13 +85,13 @@ def test_a_score_of_the_wrong_shape_is_refused():
 
 
 def _scripted(table):
-    """A score factory whose score returns the rows of `table` in turn, recording the
-    parameters it was given."""
+    """A score factory whose scores return the rows of `table` in turn (one table for every
+    score it makes), recording the parameters they were given."""
     seen = []
+    rows = iter(table)
 
     def make_score(trainer):
         assert trainer.tree is not None
-        rows = iter(table)
 
         def score(params):
             seen.append(jax.device_get(params))
@@ -183,7 +183,8 @@ def test_the_fighting_runners_validate_as_their_budget_says(monkeypatch, where):
     module = ex if where == "exp1" else rows
     monkeypatch.setattr(module, "train_seeds", fake_train_seeds)
     for budget in (replace_budget("tiny"), replace_budget("tiny", validation_episodes=3,
-                                                         validation_every=2)):
+                                                         validation_every=2),
+                   replace_budget("tiny", validation_episodes=3, retries=2)):
         with pytest.raises(_StopError):
             if where == "exp1":
                 ex.train_configuration(ex.configuration("DQN 5 obs"), budget,
@@ -193,14 +194,36 @@ def test_the_fighting_runners_validate_as_their_budget_says(monkeypatch, where):
                                None, False, typed=False)
     assert given[0] is None
     assert given[1].schedule == va.ValidationSchedule(every=2, start=0.5)
+    assert given[1].retry is None and given[2].retry == va.Retry(ex.STALLED_SCORE, 2)
+
+
+def test_experiment_3_does_not_retry(monkeypatch, tmp_path):
+    from train.thesis import exp3, rows
+    from train.thesis.budgets import replace_budget
+
+    given = []
+
+    def fake_train_row(config, worlds, budget, *args, **kw):
+        given.append(budget)
+        raise _StopError
+
+    monkeypatch.setattr(rows, "train_row", fake_train_row)
+    with pytest.raises(_StopError):
+        exp3.run_exp3(tmp_path, replace_budget("tiny", validation_episodes=3, retries=2),
+                      configs=["2 types"], progress=False, sampling="rotation")
+    assert given[0].retries == 0 and given[0].validation_episodes == 3
 
 
 def test_the_cli_sets_the_validation_missions():
     from train import cli
 
     parser = cli.build_parser()
-    args = parser.parse_args(["experiment", "exp1", "--budget", "tiny", "--validate", "7"])
+    args = parser.parse_args(["experiment", "exp1", "--budget", "tiny", "--validate", "7",
+                              "--retries", "3"])
     assert cli._budget(args, "quick").validation_episodes == 7
+    assert cli._budget(args, "quick").retries == 3
+    with pytest.raises(ExperimentError, match="retries"):
+        cli._budget(parser.parse_args(["experiment", "exp1", "--retries", "-1"]), "quick")
 
 
 def test_a_multi_process_run_warns_and_keeps_the_last_parameters(monkeypatch, selected):
@@ -213,3 +236,57 @@ def test_a_multi_process_run_warns_and_keeps_the_last_parameters(monkeypatch, se
     assert seen == [] and plain.validation is None
     for a, b in zip(_leaves(plain.params), _leaves(result.final_params), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_retry_trains_low_seeds_again_and_keeps_their_best_attempt(selected):
+    result, _ = selected
+    # first run: seed 0's best is 5, seed 1's is 3 (below 3.5): seed 1 trains again; its
+    # attempt 1 peaks at 2 (kept: the first run's 3) and attempt 2 at 6 after update 4
+    make_score, seen = _scripted([[5.0, 1.0], [4.0, 2.0], [4.5, 3.0],
+                                  [1.0], [2.0], [0.0], [-1.0], [6.0], [0.5]])
+    retry = va.Retry(below=3.5, attempts=3)
+    validation = va.Validation(make_score, va.ValidationSchedule(every=1, start=0.0), retry)
+    keys = sd.seed_keys(SEEDS)
+    got = sd.train_seeds(_setup(), keys, progress=False, validation=validation)
+    assert len(seen) == 9  # seed 1 reached 6 on attempt 2: no third retry
+    record = got.validation
+    np.testing.assert_array_equal(record.attempts, [1, 3])
+    np.testing.assert_array_equal(record.kept, [0, 2])
+    np.testing.assert_array_equal(record.best_scores(), [5.0, 6.0])
+    np.testing.assert_array_equal(record.scores, [[5.0, -1.0], [4.0, 6.0], [4.5, 0.5]])
+    np.testing.assert_array_equal(record.chosen_updates, [2, 4])
+    assert record.to_json()["attempts"] == [1, 3] and record.to_json()["kept_attempt"] == [0, 2]
+    # seed 0 is the first run's; seed 1 is a one-seed run from attempt 2's key, after update 4
+    again = sd.train_seeds(_setup(), va.retry_keys(keys[1:], 2), progress=False, stop_after=4)
+    for g, first, second in zip(_leaves(got.params), _leaves(result.params),
+                                _leaves(again.state.params), strict=True):
+        np.testing.assert_array_equal(g[0], first[0])
+        np.testing.assert_allclose(g[1], second[0], rtol=1e-6, atol=1e-6)
+    data = [np.asarray(jax.random.key_data(k)) for k in
+            (keys, va.retry_keys(keys, 1), va.retry_keys(keys, 2))]
+    assert len({d.tobytes() for row in data for d in row}) == 6  # every attempt's keys differ
+
+
+def test_retry_settings_are_checked_and_non_finite_scores_count_as_low():
+    retry = va.Retry(below=0.0)
+    np.testing.assert_array_equal(retry.stalled(np.array([1.0, 0.0, -0.5, np.nan, np.inf])),
+                                  [False, False, True, True, True])
+    for bad in ({"below": np.nan}, {"below": 0.0, "attempts": 0},
+                {"below": 0.0, "attempts": 1.5}, {"below": 0.0, "attempts": True}):
+        with pytest.raises(va.ValidationError, match="Retry"):
+            va.Retry(**bad)
+
+
+def test_a_retried_rows_runs_are_reported():
+    from train.thesis import exp1 as ex
+    from train.thesis import report
+    from train.thesis.budgets import replace_budget
+
+    record = va.ValidationRecord(np.array([4, 8]), np.array([[1.0, 7.0], [3.0, 2.0]]),
+                                 np.array([1, 0]), np.array([1, 3]), np.array([0, 2]))
+    np.testing.assert_array_equal(record.best_scores(), [3.0, 7.0])
+    v = ex.validation_json(record, replace_budget("tiny", validation_episodes=6), 100)
+    assert v["attempts"] == [1, 3] and v["kept_attempt"] == [0, 2]
+    md = report.validation_markdown([{"configuration": "DQN", "kind": "dqn", "validation": v}])
+    assert "Training runs per seed (kept) |" in md
+    assert "| DQN | 6 | 4, 8 | 8, 4 | 3.0, 7.0 | 1 (1), 3 (3) |" in md

@@ -31,7 +31,13 @@ from train.io.run import run_training
 from train.nodes.evaluate import EvalResult, Evaluate, make_evaluator
 from train.nodes.rewards import RewardFn
 from train.nodes.trainer import TreeLearningSetup, TreeTrainer, prepare_run
-from train.nodes.validation import BEST_NAME, BestParams, Validation, ValidationRecord
+from train.nodes.validation import (
+    BEST_NAME,
+    BestParams,
+    Validation,
+    ValidationRecord,
+    retry_keys,
+)
 
 SEED_PREFIX = "seed"
 """Per-seed metric columns are named "<prefix>/seed<i>/<metric>"."""
@@ -213,15 +219,79 @@ def train_seeds(
     (the worlds of every seed split over them). With `validation`
     (`train.nodes.validation`), each seed's parameters are scored at the scheduled chunks and
     its best are returned as `params` (kept beside the checkpoint, so a resumed run selects as
-    an uncut one)."""
+    an uncut one). With `validation.retry`, once the run ends the seeds whose best score is
+    below its bar train again together from `retry_keys` (attempt `a` under "retry<a>/" of the
+    checkpoint and log folders), and each seed keeps the attempt that validated best."""
     seeds = num_seeds(keys)
-    trainer, updates = prepare_run(setup, total_steps, stop_after, "train_seeds")
-    wrapped = SeedTrainer(trainer, seeds)
-    best = None
     if validation is not None and _processes() > 1:
         warnings.warn(f"train_seeds: validation during training runs in one process, this run "
                       f"has {_processes()}; every seed keeps its last parameters", stacklevel=2)
         validation = None
+    args = dict(total_steps=total_steps, progress=progress, resume=resume,
+                checkpoint_every=checkpoint_every, stop_after=stop_after, devices=devices,
+                validation=validation)
+    result = _train_once(setup, keys, checkpoint_dir, log_dir, **args)
+    retry = None if validation is None else validation.retry
+    if retry is None or stop_after is not None or result.validation is None:
+        return result
+    attempts, kept = np.ones((seeds,), np.int64), np.zeros((seeds,), np.int64)
+    for attempt in range(1, int(retry.attempts) + 1):
+        record = result.validation
+        again = np.flatnonzero(retry.stalled(record.best_scores()))
+        if not again.size:
+            break
+        if progress:
+            print(f"train_seeds: seeds {again.tolist()} validated below {retry.below:g}; "
+                  f"training them again (attempt {attempt + 1} of {retry.attempts + 1})")
+        sub = _train_once(setup, retry_keys(keys[again], attempt),
+                          _attempt_dir(checkpoint_dir, attempt), _attempt_dir(log_dir, attempt),
+                          **args)
+        old, new = record.best_scores()[again], sub.validation.best_scores()
+        better = np.isfinite(new) & ~(new <= old)
+        better |= ~np.isfinite(old) & ~np.isfinite(new)
+        attempts[again] += 1
+        kept[again[better]] = attempt
+        result = _merge_seeds(result, sub, again[better], np.flatnonzero(better))
+    record = result.validation._replace(attempts=attempts, kept=kept)
+    return result._replace(validation=record)
+
+
+def _attempt_dir(folder: str | os.PathLike | None, attempt: int) -> Path | None:
+    return None if folder is None else Path(folder) / f"retry{attempt}"
+
+
+def _merge_seeds(result: SeedsResult, sub: SeedsResult, into: np.ndarray,
+                 take: np.ndarray) -> SeedsResult:
+    """`result` with its seeds `into` replaced by the seeds `take` of `sub`."""
+    if not into.size:
+        return result
+
+    def put(a: Any, b: Any) -> Any:
+        return jnp.asarray(a).at[into].set(jnp.asarray(b)[take])
+
+    histories = list(result.histories)
+    for i, j in zip(into, take, strict=True):
+        histories[int(i)] = sub.histories[int(j)]
+    record, part = result.validation, sub.validation
+    scores, chosen = record.scores.copy(), record.chosen.copy()
+    scores[:, into] = part.scores[:, take]
+    chosen[into] = part.chosen[take]
+    return result._replace(params=jax.tree.map(put, result.params, sub.params),
+                           state=jax.tree.map(put, result.state, sub.state),
+                           histories=histories,
+                           validation=record._replace(scores=scores, chosen=chosen))
+
+
+def _train_once(setup: TreeLearningSetup, keys: jax.Array,
+                checkpoint_dir: str | os.PathLike | None, log_dir: str | os.PathLike | None,
+                total_steps: int | None, progress: bool, resume: bool, checkpoint_every: int,
+                stop_after: int | None, devices: Any, validation: Validation | None
+                ) -> SeedsResult:
+    """One seed run of `train_seeds`, without retries."""
+    seeds = num_seeds(keys)
+    trainer, updates = prepare_run(setup, total_steps, stop_after, "train_seeds")
+    wrapped = SeedTrainer(trainer, seeds)
+    best = None
     if validation is not None:
         path = None if checkpoint_dir is None else Path(checkpoint_dir) / BEST_NAME
         best = BestParams(validation.make_score(trainer), validation.schedule,

@@ -11,6 +11,11 @@ seed, the parameters that scored best; the table then plays those on the test mi
     result.params                 # each seed's best-scoring parameters
     result.final_params           # each seed's parameters at the end of the run
     result.validation.scores      # (validations, seeds)
+
+With `Validation(..., retry=Retry(below=0.0, attempts=2))`, a seed whose best validation score
+stays below `below` once its run ends trains again from a fresh key derived from its own
+(`retry_keys`), up to `attempts` more times, and keeps its best-scoring attempt. The decision
+reads only that seed's validation missions, so seeds stay independent draws of one procedure.
 """
 
 from __future__ import annotations
@@ -62,22 +67,66 @@ class ValidationSchedule:
                      if c >= first and (total_chunks - c) % self.every == 0)
 
 
+RETRY_STREAM = 0x7E7
+"""Attempt `a` of seed key `k` starts from `fold_in(k, RETRY_STREAM + a)`."""
+
+
+@dataclass(frozen=True)
+class Retry:
+    """Train a seed again, from a fresh key, while its best validation score is below `below`
+    (a non-finite score counts as below), at most `attempts` more times."""
+
+    below: float
+    attempts: int = 2
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.below):
+            raise ValidationError(f"Retry.below must be finite, got {self.below!r}")
+        if isinstance(self.attempts, bool) or int(self.attempts) != self.attempts or \
+                self.attempts < 1:
+            raise ValidationError(f"Retry.attempts must be a whole number >= 1, got "
+                                  f"{self.attempts!r}")
+
+    def stalled(self, best: np.ndarray) -> np.ndarray:
+        """Which seeds (a bool mask) the best scores `best` send to another attempt."""
+        best = np.asarray(best, np.float64)
+        return ~(np.isfinite(best) & (best >= self.below))
+
+
+def retry_keys(keys: jax.Array, attempt: int) -> jax.Array:
+    """The start keys of attempt `attempt` (1, 2, ...) of the seeds started from `keys`."""
+    return jax.vmap(lambda k: jax.random.fold_in(k, RETRY_STREAM + int(attempt)))(keys)
+
+
 @dataclass(frozen=True)
 class Validation:
     """What `train_seeds` validates with: `make_score(trainer)` builds the score once the
-    trainer exists (its compiled tree is what the score plays), and the schedule."""
+    trainer exists (its compiled tree is what the score plays), the schedule, and whether a
+    seed whose validation stays low trains again (`retry`)."""
 
     make_score: Callable[[Any], Score]
     schedule: ValidationSchedule = ValidationSchedule()
+    retry: Retry | None = None
 
 
 class ValidationRecord(NamedTuple):
     """The validations of a run: the update after which each was made, the scores
-    (validations, seeds) and, per seed, which validation its kept parameters come from."""
+    (validations, seeds) and, per seed, which validation its kept parameters come from. With
+    a `Retry`, `scores` and `chosen` are those of each seed's kept attempt, `attempts` how many
+    runs each seed made and `kept` which of them (0: the first) it keeps."""
 
     updates: np.ndarray
     scores: np.ndarray
     chosen: np.ndarray
+    attempts: np.ndarray | None = None
+    kept: np.ndarray | None = None
+
+    def best_scores(self) -> np.ndarray:
+        """Each seed's score at its kept validation (NaN where none was made)."""
+        out = np.full(self.chosen.shape, np.nan)
+        made = self.chosen >= 0
+        out[made] = self.scores[self.chosen[made], np.flatnonzero(made)]
+        return out
 
     @property
     def chosen_updates(self) -> np.ndarray:
@@ -85,8 +134,12 @@ class ValidationRecord(NamedTuple):
         return self.updates[self.chosen]
 
     def to_json(self) -> dict[str, Any]:
-        return {"updates": self.updates.tolist(), "chosen_updates": self.chosen_updates.tolist(),
-                "scores": [[float(x) for x in row] for row in self.scores]}
+        out = {"updates": self.updates.tolist(), "chosen_updates": self.chosen_updates.tolist(),
+               "scores": [[float(x) for x in row] for row in self.scores]}
+        if self.attempts is not None:
+            out["attempts"] = self.attempts.tolist()
+            out["kept_attempt"] = self.kept.tolist()
+        return out
 
 
 class BestParams:
@@ -139,10 +192,7 @@ class BestParams:
 
     def best_scores(self) -> np.ndarray:
         """Each seed's score at its kept validation (NaN before the first)."""
-        out = np.full((self.seeds,), np.nan)
-        kept = self.chosen >= 0
-        out[kept] = self.scores[self.chosen[kept], np.flatnonzero(kept)]
-        return out
+        return ValidationRecord(self.updates, self.scores, self.chosen).best_scores()
 
     def record(self) -> ValidationRecord:
         """The validations made so far (`chosen` indexes them: they are the schedule's first)."""
@@ -178,6 +228,6 @@ class BestParams:
 
 
 __all__ = [
-    "BEST_NAME", "BestParams", "Score", "Validation", "ValidationError", "ValidationRecord",
-    "ValidationSchedule",
+    "BEST_NAME", "RETRY_STREAM", "BestParams", "Retry", "Score", "Validation", "ValidationError",
+    "ValidationRecord", "ValidationSchedule", "retry_keys",
 ]

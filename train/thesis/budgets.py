@@ -39,6 +39,12 @@ class Budget:
     keeps the parameters that scored best there (`train.nodes.validation`); 0 keeps the
     parameters the run ends with. Experiment 4 plays as many house missions as its table
     (`exp4.house_validation`): one lasts up to thousands of ticks.
+
+    `retries` > 0 (with validation) trains a seed again from a fresh key, up to that many
+    times, while its best validation score stays below its experiment's bar (Experiments 1 and
+    2: `exp1.STALLED_SCORE`; the others do not retry); each seed keeps its best-validated attempt
+    (`train.nodes.validation.Retry`). A DQN seed that has learnt to survive without killing
+    stays there however long it trains (docs/results.md, "Session 21").
     """
 
     total_steps: int = 2_000_000
@@ -52,12 +58,15 @@ class Budget:
     validation_episodes: int = 0
     validation_every: int = 4
     validation_start: float = 0.5
+    retries: int = 0
 
     def __post_init__(self) -> None:
         for f in ("total_steps", "num_worlds", "dqn_rollout_steps", "ppo_rollout_steps",
                   "updates_per_call", "eval_episodes", "pool_size"):
             if int(getattr(self, f)) < 1:
                 raise ExperimentError(f"Budget.{f} must be >= 1, got {getattr(self, f)}")
+        if int(self.retries) < 0:
+            raise ExperimentError(f"Budget.retries must be >= 0, got {self.retries}")
         if int(self.validation_episodes) < 0:
             raise ExperimentError(f"Budget.validation_episodes must be >= 0, got "
                                   f"{self.validation_episodes}")
@@ -83,9 +92,11 @@ class Budget:
                           pool_size=self.pool_size)
 
 
-VALIDATED = {"validation_episodes": 50, "validation_every": 2, "validation_start": 0.5}
+VALIDATED = {"validation_episodes": 50, "validation_every": 2, "validation_start": 0.5,
+             "retries": 2}
 """What the training budgets validate with: 50 missions after every other chunk of the run's
-second half (docs/results.md, "Session 17": a seed's policy still swings there)."""
+second half (docs/results.md, "Session 17": a seed's policy still swings there), and up to two
+more runs for a seed that validates below its bar (docs/results.md, "Session 22")."""
 
 BUDGETS: dict[str, Budget] = {
     "full": Budget(**VALIDATED),

@@ -64,7 +64,7 @@ from train.nodes.trainer import (
     make_tree_trainer,
     node_meta,
 )
-from train.nodes.validation import Validation, ValidationRecord
+from train.nodes.validation import Retry, Validation, ValidationRecord
 from train.thesis import report
 from train.thesis.arenas import EXP1_OVERRIDES, exp1_worlds
 from train.thesis.budgets import EVAL_MODES, Budget, ExperimentError, budget_of
@@ -418,6 +418,11 @@ def train_configuration(config: Configuration, budget: str | Budget, key: jax.Ar
                                                result.trainer.config.steps_per_update))
 
 
+STALLED_SCORE = 0.0
+"""The validation bar of a fighting row's seed (`Budget.retries`): Table 2's mission reward is
+about +1,000 for a kill, -200 for a mission survived without one and -1,250 for a death, so a
+mean below 0 is a seed winning fewer than about one mission in five."""
+
 VALIDATION_STREAM = 1
 """Validation missions are drawn from `fold_in(evaluation key, VALIDATION_STREAM)`: never the
 test missions, and the training and test keys stay what they are without validation."""
@@ -449,7 +454,8 @@ def fight_validation(budget: Budget, eval_key: jax.Array, missions: int | None =
                              for i in range(seeds)])
         return score
 
-    return Validation(make_score, budget.validation_schedule())
+    retry = Retry(STALLED_SCORE, int(budget.retries)) if budget.retries else None
+    return Validation(make_score, budget.validation_schedule(), retry)
 
 
 def validation_json(record: ValidationRecord | None, budget: Budget, steps_per_update: int
@@ -644,7 +650,7 @@ def run_experiment(experiment: str, out_dir: str | Path, budget: str | Budget = 
 __all__ = [
     "DQN_REPLAY_RATIO", "DQN_REWARD_SCALE", "DQN_SETTINGS", "EXP1", "EXP1_TEMPERATURE",
     "EXPERIMENTS", "FAST_DQN_REWARD_SCALE", "FIGHT_NODE", "KINDS", "PPO_ENTROPY_BONUS",
-    "PREDICT_TEMPERATURE",
+    "PREDICT_TEMPERATURE", "STALLED_SCORE",
     "THESIS_MEAN_REWARD", "Configuration", "ConfigurationResult", "configuration",
     "as_seed_keys", "check_temperature", "dqn_algorithm", "dqn_fast_algorithm", "evaluate_fixed",
     "evaluate_policies", "evaluate_policy", "evaluation_params", "experiment_configurations",

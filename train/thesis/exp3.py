@@ -309,7 +309,9 @@ def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
         raise ExperimentError(f"sampling must be 'inverse length' or 'rotation', got "
                               f"{sampling!r}")
     worlds = exp3_worlds(weights)
-    long_budget = replace(budget, total_steps=budget.total_steps * steps_factor)
+    # no retries: over mixed enemies a low validation mean is a weaker policy, not the
+    # survive-and-never-kill stall that `exp1.STALLED_SCORE` separates in one-enemy missions
+    long_budget = replace(budget, total_steps=budget.total_steps * steps_factor, retries=0)
     meta = exp3_meta(budget, seed, command, steps_factor, sampling, weights, lengths, training,
                      seeds)
     finished = report.resumed(out, meta, [c.name for c in chosen], resume)

@@ -70,11 +70,13 @@ def validation_markdown(rows: Sequence[Mapping[str, Any]], digits: int = 1) -> s
     with_val = [r for r in rows if r.get("validation")]
     if not with_val:
         return ""
+    retried = any("attempts" in r["validation"] for r in with_val)
     lines = ["", "**Parameters picked on validation missions** (each seed's best validation; "
              "the table plays them on the test missions)", "",
              "| Configuration | Validation missions | Validated after updates | "
-             "Picked update per seed | Validation score per seed (picked) |",
-             "|---|---|---|---|---|"]
+             "Picked update per seed | Validation score per seed (picked) |"
+             + (" Training runs per seed (kept) |" if retried else ""),
+             "|---|---|---|---|---|" + ("---|" if retried else "")]
     for r in with_val:
         v = r["validation"]
         scores = np.asarray(v["scores"], np.float64)
@@ -84,6 +86,10 @@ def validation_markdown(rows: Sequence[Mapping[str, Any]], digits: int = 1) -> s
                  ", ".join(str(u) for u in v["updates"]),
                  ", ".join(str(u) for u in v["chosen_updates"]),
                  ", ".join(f"{scores[k, i]:.{digits}f}" for i, k in enumerate(picked))]
+        if retried:
+            cells.append(", ".join(f"{n} ({k + 1})" for n, k in
+                                   zip(v.get("attempts", []), v.get("kept_attempt", []),
+                                       strict=True)) or "-")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
