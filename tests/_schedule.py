@@ -13,38 +13,44 @@ from xdist.scheduler import LoadFileScheduling
 
 NOTEBOOK_FILE = "tests/test_notebooks.py"
 
-# Rough seconds per unit on a cold compilation cache (from `--durations` runs, Dec 2026); units
-# not listed are estimated by their test count. Only the order matters.
+# Seconds per unit on a cold compilation cache (session 22's `--durations=0` run, XLA level 1,
+# this 2-core machine); units not listed are estimated by their test count. Only the order matters.
 ESTIMATED_SECONDS = {
-    "tests/train/test_cartpole.py": 560.0,
-    "tests/train/test_probes.py": 450.0,
-    f"{NOTEBOOK_FILE}::test_notebook_runs[06_house]": 300.0,
-    "tests/sims/test_adapters.py": 290.0,
-    f"{NOTEBOOK_FILE}::test_notebook_runs[05_type_specific]": 230.0,
-    "tests/train/test_run.py": 170.0,
-    f"{NOTEBOOK_FILE}::test_notebook_runs[07_nested]": 165.0,
-    "tests/train/test_tree_learning.py": 145.0,
-    "tests/train/test_redesign_behaviour.py": 140.0,
-    "tests/train/test_policies.py": 130.0,
-    "tests/sims/test_house.py": 130.0,
-    "tests/train/test_experiments.py": 125.0,
-    "tests/sims/test_invariants.py": 110.0,
-    f"{NOTEBOOK_FILE}::test_notebook_runs[03_execution_node]": 105.0,
-    f"{NOTEBOOK_FILE}::test_notebook_runs[04_control_flow_node]": 100.0,
-    "tests/train/test_exp4.py": 110.0,
-    "tests/sims/test_scenarios.py": 80.0,
-    "tests/train/test_losses.py": 70.0,
-    "tests/train/test_thesis_trees.py": 70.0,
-    "tests/train/test_exp2.py": 60.0,
-    "tests/train/test_validation.py": 60.0,
-    "tests/jaxbt/test_patterns.py": 55.0,
-    "tests/test_packaging.py": 50.0,
-    "tests/sims/test_combat.py": 45.0,
+    f"{NOTEBOOK_FILE}::test_notebook_runs[06_house]": 235.0,
+    f"{NOTEBOOK_FILE}::test_notebook_runs[05_type_specific]": 180.0,
+    "tests/train/test_cartpole.py": 120.0,
+    f"{NOTEBOOK_FILE}::test_notebook_runs[07_nested]": 115.0,
+    "tests/train/test_exp4.py": 115.0,
+    "tests/train/test_probes.py": 100.0,
+    "tests/train/test_redesign_behaviour.py": 100.0,
+    "tests/sims/test_house.py": 95.0,
+    f"{NOTEBOOK_FILE}::test_notebook_runs[03_execution_node]": 95.0,
+    "tests/train/test_tree_learning.py": 90.0,
+    f"{NOTEBOOK_FILE}::test_notebook_runs[04_control_flow_node]": 80.0,
+    "tests/sims/test_invariants.py": 70.0,
+    "tests/sims/test_adapters.py": 70.0,
+    "tests/train/test_validation.py": 65.0,
+    "tests/train/test_seeds.py": 60.0,
+    "tests/train/test_experiments.py": 55.0,
+    "tests/train/test_networks.py": 55.0,
+    "tests/train/test_devices.py": 50.0,
+    "tests/train/test_nested_nodes.py": 40.0,
+    "tests/train/test_option_credit.py": 40.0,
+    "tests/sims/test_scenarios.py": 40.0,
     f"{NOTEBOOK_FILE}::test_notebook_runs[02_worlds]": 40.0,
-    f"{NOTEBOOK_FILE}::test_notebook_runs[08_interop]": 30.0,
-    f"{NOTEBOOK_FILE}::test_notebook_runs[01_trees]": 20.0,
+    "tests/sims/test_arrow_pool.py": 35.0,
+    "tests/jaxbt/test_compile_table.py": 35.0,
+    "tests/train/test_run.py": 35.0,
+    "tests/train/test_two_nodes.py": 35.0,
+    "tests/train/test_init_batched.py": 35.0,
+    "tests/train/test_losses.py": 30.0,
+    "tests/train/test_policies.py": 30.0,
+    "tests/train/test_train_bad_input.py": 30.0,
+    "tests/train/test_envs.py": 30.0,
+    f"{NOTEBOOK_FILE}::test_notebook_runs[01_trees]": 15.0,
+    f"{NOTEBOOK_FILE}::test_notebook_runs[08_interop]": 5.0,
 }
-SECONDS_PER_TEST = 1.5
+SECONDS_PER_TEST = 2.0
 
 
 def unit_of(nodeid: str) -> str:
