@@ -271,6 +271,11 @@ def test_retry_settings_are_checked_and_non_finite_scores_count_as_low():
     retry = va.Retry(below=0.0)
     np.testing.assert_array_equal(retry.stalled(np.array([1.0, 0.0, -0.5, np.nan, np.inf])),
                                   [False, False, True, True, True])
+    # a later score wins a tie; a non-finite one never replaces a finite one
+    np.testing.assert_array_equal(
+        va.scores_improve(np.array([1.0, 2.0, np.nan, np.nan, 3.0]),
+                          np.array([1.0, 3.0, 1.0, np.nan, np.nan])),
+        [True, False, False, True, True])
     for bad in ({"below": np.nan}, {"below": 0.0, "attempts": 0},
                 {"below": 0.0, "attempts": 1.5}, {"below": 0.0, "attempts": True}):
         with pytest.raises(va.ValidationError, match="Retry"):

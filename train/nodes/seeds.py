@@ -37,6 +37,7 @@ from train.nodes.validation import (
     Validation,
     ValidationRecord,
     retry_keys,
+    scores_improve,
 )
 
 SEED_PREFIX = "seed"
@@ -221,7 +222,8 @@ def train_seeds(
     its best are returned as `params` (kept beside the checkpoint, so a resumed run selects as
     an uncut one). With `validation.retry`, once the run ends the seeds whose best score is
     below its bar train again together from `retry_keys` (attempt `a` under "retry<a>/" of the
-    checkpoint and log folders), and each seed keeps the attempt that validated best."""
+    checkpoint and log folders), and each seed keeps the attempt that validated best (a later
+    attempt wins a tie, as a later validation does)."""
     seeds = num_seeds(keys)
     if validation is not None and _processes() > 1:
         warnings.warn(f"train_seeds: validation during training runs in one process, this run "
@@ -246,9 +248,7 @@ def train_seeds(
         sub = _train_once(setup, retry_keys(keys[again], attempt),
                           _attempt_dir(checkpoint_dir, attempt), _attempt_dir(log_dir, attempt),
                           **args)
-        old, new = record.best_scores()[again], sub.validation.best_scores()
-        better = np.isfinite(new) & ~(new <= old)
-        better |= ~np.isfinite(old) & ~np.isfinite(new)
+        better = scores_improve(sub.validation.best_scores(), record.best_scores()[again])
         attempts[again] += 1
         kept[again[better]] = attempt
         result = _merge_seeds(result, sub, again[better], np.flatnonzero(better))

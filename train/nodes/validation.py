@@ -67,6 +67,13 @@ class ValidationSchedule:
                      if c >= first and (total_chunks - c) % self.every == 0)
 
 
+def scores_improve(new: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """Where score `new` replaces the kept `old`: it is finite and not lower (the later wins a
+    tie), or neither is finite (nothing scored yet: keep the later)."""
+    new, old = np.asarray(new, np.float64), np.asarray(old, np.float64)
+    return (np.isfinite(new) & ~(new < old)) | (~np.isfinite(old) & ~np.isfinite(new))
+
+
 RETRY_STREAM = 0x7E7
 """Attempt `a` of seed key `k` starts from `fold_in(k, RETRY_STREAM + a)`."""
 
@@ -180,9 +187,7 @@ class BestParams:
             self.chosen[:] = index
             better = np.zeros((self.seeds,), bool)
         else:
-            best = self.best_scores()
-            better = np.isfinite(scores) & ~(scores < best)
-            better |= ~np.isfinite(best) & ~np.isfinite(scores)  # nothing scored yet: keep later
+            better = scores_improve(scores, self.best_scores())
             self.chosen = np.where(better, index, self.chosen)
             self.params = jax.tree.map(
                 lambda new, old: np.where(better.reshape((-1,) + (1,) * (new.ndim - 1)),
@@ -229,5 +234,5 @@ class BestParams:
 
 __all__ = [
     "BEST_NAME", "RETRY_STREAM", "BestParams", "Retry", "Score", "Validation", "ValidationError",
-    "ValidationRecord", "ValidationSchedule", "retry_keys",
+    "ValidationRecord", "ValidationSchedule", "retry_keys", "scores_improve",
 ]
