@@ -295,7 +295,10 @@ def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
     configuration gets `steps_factor` x the budget's ticks (the thesis: 75 000 = 3 x 25 000);
     `sampling` is "inverse length" (see the module docstring) or "rotation" (uniform types).
     `seeds`: seeds per trained row (`seed`, `seed + 1`, ... trained together)."""
-    budget = budget_of(budget)
+    # no retries: over mixed enemies a low validation mean is a weaker policy, not the
+    # survive-and-never-kill stall that `exp1.STALLED_SCORE` separates in one-enemy missions;
+    # set here so that table.json's budget says so
+    budget = replace(budget_of(budget), retries=0)
     chosen = configurations(configs)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -309,9 +312,7 @@ def run_exp3(out_dir: str | Path, budget: str | Budget = "full",
         raise ExperimentError(f"sampling must be 'inverse length' or 'rotation', got "
                               f"{sampling!r}")
     worlds = exp3_worlds(weights)
-    # no retries: over mixed enemies a low validation mean is a weaker policy, not the
-    # survive-and-never-kill stall that `exp1.STALLED_SCORE` separates in one-enemy missions
-    long_budget = replace(budget, total_steps=budget.total_steps * steps_factor, retries=0)
+    long_budget = replace(budget, total_steps=budget.total_steps * steps_factor)
     meta = exp3_meta(budget, seed, command, steps_factor, sampling, weights, lengths, training,
                      seeds)
     finished = report.resumed(out, meta, [c.name for c in chosen], resume)
