@@ -12,9 +12,10 @@ os.environ.setdefault(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "jax"))
 
 # A cold suite spends most of its time in XLA's backend compiling programs it then runs briefly.
-# Level 1 (the default is 2) compiles them faster and runs them about as fast, with the same IEEE
-# arithmetic (no fast math). Set before JAX starts its backend, so the notebooks' kernels and the
-# tests' subprocesses inherit it; a level given in XLA_FLAGS wins.
+# Level 1 (the default is 2) compiles them faster and runs them about as fast, without fast math;
+# it is not bit-identical to level 2 in every program (a whole DQN CartPole run rounds differently),
+# so the tests assert behaviour that holds at both levels. Set before JAX starts its backend, so the
+# notebooks' kernels and the tests' subprocesses inherit it; a level given in XLA_FLAGS wins.
 _xla_flags = os.environ.get("XLA_FLAGS", "")
 if "--xla_backend_optimization_level" not in _xla_flags:
     os.environ["XLA_FLAGS"] = f"{_xla_flags} --xla_backend_optimization_level=1".strip()
