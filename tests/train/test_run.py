@@ -308,8 +308,10 @@ def test_progress_bar_counts_updates_and_picks_a_bar_the_kernel_can_draw(monkeyp
     assert metrics._tqdm_class(disable=True) is tqdm.std.tqdm
     kernel(widgets=False)
     sink = metrics.ProgressSink(total=5, disable=False)
+    assert sink.bar.postfix == metrics.COMPILING  # the wait before the first chunk, said
     sink.write([{"train/episode_return": 3.0, "train/loss": 0.5},
                 {"train/episode_return": float("nan"), "train/loss": 0.25}])
     assert sink.bar.n == 2 and sink.last_return == 3.0
     assert "return=3.0" in sink.bar.postfix and "loss=0.25" in sink.bar.postfix
+    assert metrics.COMPILING not in sink.bar.postfix
     sink.bar.close()

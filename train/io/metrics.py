@@ -251,8 +251,14 @@ def _tqdm_class(disable: bool) -> type:
     return tqdm
 
 
+COMPILING = "compiling the first chunk"
+"""The bar's postfix until the first chunk lands: its program compiles first, which on an empty
+compilation cache is most of the wait for a first result."""
+
+
 class ProgressSink:
-    """A tqdm bar over updates whose postfix shows the last mean episode return and the losses."""
+    """A tqdm bar over updates whose postfix shows the last mean episode return and the losses
+    (`COMPILING` until the first chunk is written)."""
 
     def __init__(
         self, total: int, initial: int = 0, disable: bool = False, desc: str | None = None
@@ -266,6 +272,7 @@ class ProgressSink:
             dynamic_ncols=True,
         )
         self.last_return = math.nan
+        self.bar.set_postfix_str(COMPILING)
 
     def write(self, rows: list[dict[str, float]]) -> None:
         if not rows:
