@@ -70,6 +70,19 @@ def test_seeds_together_equal_seeds_alone(together):
     assert any(not np.allclose(x, y) for x, y in zip(a, b, strict=True))
 
 
+def test_one_seed_runs_the_trainers_own_program_bit_for_bit():
+    """One seed skips the vmap (`SeedTrainer` runs the trainer's own update under a unit seed
+    axis), so it is exactly the run `train_tree` makes from the same key."""
+    setup = _setup()
+    one = sd.train_seeds(setup, sd.seed_keys(SEEDS[:1]), progress=False)
+    alone = train_tree(setup, jax.random.key(SEEDS[0]), progress=False)
+    assert one.seeds == 1
+    for a, b in zip(_leaves(one.seed_params(0)), _leaves(alone.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    for name, column in alone.history.items():
+        np.testing.assert_array_equal(one.histories[0][name], column, err_msg=name)
+
+
 def test_one_checkpoint_holds_the_seeds_and_resumes_exactly(together, tmp_path):
     setup, keys, whole = _setup(), sd.seed_keys(SEEDS), together
     first = sd.train_seeds(setup, keys, checkpoint_dir=tmp_path, log_dir=tmp_path / "log",

@@ -121,7 +121,7 @@ class SeedTrainer:
         return jax.lax.map(self.trainer.init, keys)
 
     def update(self, state: Any) -> tuple[Any, dict]:
-        state, metrics = jax.vmap(self.trainer.update)(state)
+        state, metrics = self._per_seed_update(state)
         metrics = dict(metrics)
         out: dict[str, Any] = {}
         if "env_steps" in metrics:
@@ -132,6 +132,14 @@ class SeedTrainer:
         for i in range(self.seeds):
             out[f"{SEED_PREFIX}{i}"] = take_seed(metrics, i)
         return state, out
+
+    def _per_seed_update(self, state: Any) -> tuple[Any, dict]:
+        if self.seeds > 1:
+            return jax.vmap(self.trainer.update)(state)
+        # one seed: the trainer's own program under a unit seed axis, since tracing it through
+        # vmap takes over twice as long, a wait before the first update of every one-seed run
+        state, metrics = self.trainer.update(take_seed(state, 0))
+        return jax.tree.map(lambda x: x[None], (state, metrics))
 
     def _per_seed_guards(self, state: Any) -> int:
         if self._guard_names is None:
