@@ -8,7 +8,8 @@
 `update(state)`, `config`, `num_updates`, `guard_names(state)`) and vmaps it over a leading seed
 axis of everything it carries: learner states, worlds, pools and keys. Seed `i` of a run started
 from `keys` follows the run `trainer` makes from `keys[i]` alone (to float tolerance: batched
-matrix products may sum in another order). The metrics are kept per seed ("tree/seed3/Fight/loss")
+matrix products may sum in another order; one seed runs the trainer's own update, so it is that
+run bit for bit). The metrics are kept per seed ("tree/seed3/Fight/loss")
 so the CSV log holds every seed's columns; one checkpoint holds the whole seed axis and resumes
 exactly. A seed's key is `jax.random.key(seed)`, as a one-seed run of that seed would use.
 """
@@ -99,7 +100,8 @@ def stack_seeds(trees: Sequence[Any]) -> Any:
 
 
 class SeedTrainer:
-    """`trainer` vmapped over a leading seed axis (the interface `run_training` drives).
+    """`trainer` vmapped over a leading seed axis (the interface `run_training` drives); one
+    seed runs `trainer.update` itself under a unit axis.
 
     `init(keys)` takes stacked keys (`seed_keys`); `update(state)` returns metrics with the
     per-seed ones under "seed<i>/", "env_steps" once (every seed counts the same ticks) and one
