@@ -297,7 +297,7 @@ def _train_once(setup: TreeLearningSetup, keys: jax.Array,
                 total_steps: int | None, progress: bool, resume: bool, checkpoint_every: int,
                 stop_after: int | None, devices: Any, validation: Validation | None
                 ) -> SeedsResult:
-    """One seed run of `train_seeds`, without retries."""
+    """One run of `train_seeds`'s seeds together, without retries."""
     seeds = num_seeds(keys)
     trainer, updates = prepare_run(setup, total_steps, stop_after, "train_seeds")
     wrapped = SeedTrainer(trainer, seeds)
